@@ -432,16 +432,18 @@ class SuperEllipse(Shape):
         valid = xp.abs(dy) <= top_y
         x_in = xp.where(valid, top_x * dy / xp.where(top_y > 0, top_y, 1.0), 0.0)
         R = 1.01 * self.circumradius
+        # the line's points in the particle frame: (u, v) = (u0, v0) + t (c, -s)
+        u0, v0 = s * dy, c * dy
         ends = []
         for sign in (-1.0, 1.0):
-            lo_in = x_in                      # inside
-            out = x_in + sign * 2.0 * R       # outside
+            t_in = x_in                       # inside
+            t_out = x_in + sign * 2.0 * R     # outside
             for _ in range(iterations):
-                mid = 0.5 * (lo_in + out)
-                ok = self.contains(xp, mid, dy, angle)
-                lo_in = xp.where(ok, mid, lo_in)
-                out = xp.where(ok, out, mid)
-            ends.append(lo_in)
+                mid = 0.5 * (t_in + t_out)
+                ok = self.contains_local(xp, u0 + c * mid, v0 - s * mid)
+                t_in = xp.where(ok, mid, t_in)
+                t_out = xp.where(ok, t_out, mid)
+            ends.append(t_in)
         lo, hi = ends
         big = 4.0 * R
         lo = xp.where(valid, lo, big)

@@ -1,0 +1,133 @@
+"""Option records shared by the kernels and the study file (explicit registry).
+
+Each dataclass here is both the keyword set of a kernel (``pack(..., **options)``,
+``s2(..., **options)``) and the schema of the matching study-file section: the study validator
+refuses keys that are not fields and values of the wrong type, so adding a field here is all
+it takes to expose a new setting to users. Defaults are the documented defaults.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass, field, fields
+
+__all__ = [
+    "PenetrableOptions",
+    "ImpenetrableOptions",
+    "S2Options",
+    "S3Options",
+    "option_fields",
+]
+
+
+@dataclass(frozen=True)
+class PenetrableOptions:
+    """Boolean-model packer (paper §2.2).
+
+    Attributes
+    ----------
+    tolerance : float
+        Accept a realization when ``|phi_measured - phi| <= tolerance``.
+    max_attempts : int
+        Budget of rejected proposals before :class:`~pipeline.errors.PackingError`.
+    """
+
+    tolerance: float = 1e-4
+    max_attempts: int = 1_000_000
+
+
+@dataclass(frozen=True)
+class ImpenetrableOptions:
+    """DEM relaxation of random overlapping poses (paper §2.1, Table 2, eqs. 5-13).
+
+    Attributes
+    ----------
+    overlap : {"exact", "sampled"}
+        Overlap area and centroid by convex polygon clipping, or by the paper's uniform point
+        sampling of the pair's bounding rectangle.
+    polygon_vertices : int
+        Vertices of the area-preserving polygonization of curved shapes (``exact``).
+    sample_points : int
+        Points per pair for ``sampled`` (the paper uses >= 10^6).
+    k_n, k_t : float
+        Normal and tangential spring constants (force per length).
+    gamma_n, gamma_t : float
+        Normal and tangential viscous damping (force per velocity).
+    mu : float
+        Coulomb friction coefficient.
+    dt : float or None
+        Time step; None picks a fraction of the contact period ``2 pi sqrt(mass/k_n)``.
+    max_steps : int
+        Step budget before :class:`~pipeline.errors.PackingError`.
+    density : float
+        Mass per unit area of the particles.
+    """
+
+    overlap: str = "exact"
+    polygon_vertices: int = 64
+    sample_points: int = 1_000_000
+    k_n: float = 1.0e4
+    k_t: float = 5.0e3
+    gamma_n: float = 50.0
+    gamma_t: float = 25.0
+    mu: float = 0.3
+    dt: float | None = None
+    max_steps: int = 200_000
+    density: float = 1.0
+
+
+@dataclass(frozen=True)
+class S2Options:
+    """Two-point correlation output.
+
+    Attributes
+    ----------
+    r_max, dr : float
+        Distances ``r = 0, dr, ..., r_max`` (box units, r_max included).
+    method : {"fft", "lines"}
+        Periodic FFT autocorrelation of the raster, or the paper's random segments.
+    resolution : int
+        Raster pixels per ``d_eq`` (``fft``).
+    n_lines : int
+        Random segments per r (``lines``).
+    """
+
+    r_max: float = 25.0
+    dr: float = 0.25
+    method: str = "fft"
+    resolution: int = 32
+    n_lines: int = 100_000
+
+
+@dataclass(frozen=True)
+class S3Options:
+    """Three-point correlation output ``S3(r1, r2, theta)``, theta in degrees.
+
+    Attributes
+    ----------
+    r1, r2 : list of float
+        Side lengths (box units).
+    theta : list of float
+        Angle between the two sides (degrees, 0 to 180).
+    method : {"fft", "triangles"}
+        FFT correlation of ``I * shift(I, r1)`` with ``I``, or the paper's random triangles.
+    resolution : int
+        Raster pixels per ``d_eq`` (``fft``).
+    n_triangles : int
+        Random triangles per (r1, r2, theta) (``triangles``).
+    """
+
+    r1: list = field(default_factory=lambda: [0.0, 2.5, 5.0])
+    r2: list = field(default_factory=lambda: [0.0, 2.5, 5.0])
+    theta: list = field(default_factory=lambda: [0.0, 10.0, 60.0])
+    method: str = "fft"
+    resolution: int = 32
+    n_triangles: int = 100_000
+
+
+def option_fields(cls) -> dict:
+    """``{name: (type annotation string, default)}`` of an options dataclass."""
+    out = {}
+    for f in fields(cls):
+        default = f.default if f.default_factory is MISSING else f.default_factory()
+        out[f.name] = (f.type, default)
+    return out
