@@ -55,8 +55,14 @@ def _halfplanes(xp, Q):
     return n, c
 
 
-def _clipped_edge_terms(xp, P, Q):
+def _clipped_edge_terms(xp, P, Q, second: bool = False):
     """Green's-theorem terms of P's edges clipped to Q.
+
+    An edge of P lying on an edge line of Q is kept in the first pass; in the second pass
+    (``second=True``, Q's edges against P) such an edge is dropped when it runs in the same
+    direction as P's edge, so a boundary shared by both polygons counts once (identical
+    polygons, the covariogram at r = 0), while oppositely oriented shared edges (touching
+    polygons) still cancel.
 
     Returns
     -------
@@ -80,7 +86,14 @@ def _clipped_edge_terms(xp, P, Q):
     inf = xp.inf
     t_hi = xp.where(~par & (den > 0), ratio, inf).min(axis=-1)
     t_lo = xp.where(~par & (den < 0), ratio, -inf).max(axis=-1)
-    blocked = (par & (num < 0)).any(axis=-1)
+    blocked_by = par & (num < 0)
+    if second:
+        size = xp.abs(P).max(axis=(1, 2))[:, None, None] + xp.abs(Q).max(axis=(1, 2))[:, None, None]
+        nlen = xp.sqrt(nx * nx + ny * ny)
+        on_line = par & (xp.abs(num) <= 1e-12 * nlen * size)
+        same_dir = (-d[:, :, None, 0] * ny + d[:, :, None, 1] * nx) > 0
+        blocked_by = blocked_by | (on_line & same_dir)
+    blocked = blocked_by.any(axis=-1)
     t0 = xp.maximum(t_lo, 0.0)
     t1 = xp.minimum(t_hi, 1.0)
     ok = (t1 > t0) & ~blocked
@@ -119,7 +132,7 @@ def convex_overlap(xp, P, Q):
     P = P - ref
     Q = Q - ref
     c1, sx1, sy1 = _clipped_edge_terms(xp, P, Q)
-    c2, sx2, sy2 = _clipped_edge_terms(xp, Q, P)
+    c2, sx2, sy2 = _clipped_edge_terms(xp, Q, P, second=True)
     area = 0.5 * (c1.sum(-1) + c2.sum(-1))
     mx = ((sx1 * c1).sum(-1) + (sx2 * c2).sum(-1)) / 6.0
     my = ((sy1 * c1).sum(-1) + (sy2 * c2).sum(-1)) / 6.0

@@ -314,6 +314,8 @@ class SuperEllipse(Shape):
     def _support_extremes(self):
         # h is smooth in the normal angle, so a dense scan is accurate to ~R 1e-10; the quarter
         # suffices by the symmetry of the super-ellipse.
+        if self.m == 0.5:   # rhombus: h = max(a|n1|, b|n2|) has its minimum at a kink
+            return self.a * self.b / math.hypot(self.a, self.b), self.a
         psi = np.linspace(0.0, np.pi / 2, 200001)
         h = self.support_local(np, np.cos(psi), np.sin(psi))
         return h.min(), h.max()
