@@ -1,0 +1,159 @@
+"""One case: build the packing once, then measure every requested output on it.
+
+This is the only module where the layers meet: it calls the packers
+(:func:`pipeline.packing.pack`), the estimators (:func:`pipeline.correlation.s2`,
+:func:`~pipeline.correlation.s3`) and :func:`pipeline.order.psi6`, imported *inside*
+:func:`run_case` so that the study, store and executor layers import (and their tests run)
+on a machine, or at a moment, where a kernel is missing.
+
+A task returns a small dict of NumPy values (a few tens of kB: the poses and the curves) and
+never touches the store: the coordinator writes it (see :mod:`pipeline.executor`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+
+from .backend import backend_name, device_name, get_namespace, to_host
+from .study import CaseSpec
+
+__all__ = ["run_case", "case_seeds", "estimate_seconds", "RESULT_KEYS"]
+
+# What a task may return, and the store variable each key fills (see pipeline.store).
+RESULT_KEYS = ("phi", "n_particles", "x", "y", "angle", "s2", "s3", "psi6", "seconds",
+               "seconds_pack", "device", "pack_info")
+
+
+def case_seeds(case: CaseSpec) -> dict:
+    """Independent seeds of the case's random streams, all derived from ``case.seed``.
+
+    The packer gets ``case.seed`` itself, so that ``pack(..., seed=int(ds.seed[i]))``
+    rebuilds a stored configuration; the sampling estimators get spawned children.
+
+    Returns
+    -------
+    dict
+        ``{"pack": int, "s2": int, "s3": int}``, each in ``[0, 2**64)``.
+    """
+    children = np.random.SeedSequence(case.seed).spawn(2)
+    s2, s3 = (int(c.generate_state(1, dtype=np.uint64)[0]) for c in children)
+    return {"pack": int(case.seed), "s2": s2, "s3": s3}
+
+
+def _jsonable(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist() if v.size <= 64 else f"array{v.shape}"
+    return repr(v)
+
+
+def run_case(case: CaseSpec, backend: str = "auto") -> dict:
+    """Pack one case and measure its outputs.
+
+    Parameters
+    ----------
+    case : CaseSpec
+        The sweep point (shape, target fraction, packing, seed, options, outputs).
+    backend : {"auto", "numpy", "cupy"}
+        Array backend; resolved here, on the worker, so ``auto`` means "a GPU if this worker
+        has one". Every kernel then gets the same concrete name.
+
+    Returns
+    -------
+    dict
+        ``phi`` (float, measured S1), ``n_particles`` (int), ``x``, ``y``, ``angle``
+        (float64 arrays of length ``n_particles``; box units and radians), ``s2``
+        (float64, one value per ``case.r``) when asked, ``s3`` (float64,
+        ``(len r1, len r2, len theta)``) when asked, ``psi6`` (float) when asked,
+        ``seconds`` (wall time of the whole case), ``seconds_pack`` (of the packing alone),
+        ``device`` (str) and ``pack_info`` (JSON text of what the packer reported).
+
+    Notes
+    -----
+    The packing is built once and every output is measured on that same configuration.
+    A penetrable case never runs the DEM; S3 is computed only when the study asks for it.
+    """
+    from pipeline.packing import pack  # noqa: PLC0415 (lazy: kernels may be absent)
+
+    xp = get_namespace(backend)  # raises BackendUnavailable for cupy without a GPU
+    name = backend_name(xp)
+    seeds = case_seeds(case)
+    start = time.perf_counter()
+    opts = case.pack_options
+    kwargs = {"tolerance": opts.pop("tolerance")} if case.packing == "penetrable" else {}
+    packing = pack(case.shape(), case.phi_target, box=case.box, packing=case.packing,
+                   seed=seeds["pack"], backend=name, **kwargs, **opts)
+    seconds_pack = time.perf_counter() - start
+    out = {
+        "phi": float(packing.phi),
+        "n_particles": int(packing.n_particles),
+        "x": np.asarray(to_host(packing.x), dtype=np.float64),
+        "y": np.asarray(to_host(packing.y), dtype=np.float64),
+        "angle": np.asarray(to_host(packing.angle), dtype=np.float64),
+        "seconds_pack": seconds_pack,
+        "pack_info": json.dumps(dict(packing.info), default=_jsonable, sort_keys=True),
+    }
+    if case.s2 is not None:
+        from pipeline.correlation import s2  # noqa: PLC0415
+
+        kw = {k: v for k, v in vars(case.s2).items() if k not in ("r_max", "dr")}
+        out["s2"] = np.asarray(to_host(s2(packing, case.r, seed=seeds["s2"], backend=name, **kw)),
+                               dtype=np.float64)
+    if case.s3 is not None:
+        from pipeline.correlation import s3  # noqa: PLC0415
+
+        kw = {k: v for k, v in vars(case.s3).items() if k not in ("r1", "r2", "theta")}
+        out["s3"] = np.asarray(to_host(s3(packing, np.asarray(case.s3.r1, float),
+                                          np.asarray(case.s3.r2, float),
+                                          np.asarray(case.s3.theta, float),
+                                          seed=seeds["s3"], backend=name, **kw)),
+                               dtype=np.float64)
+    if case.psi6:
+        from pipeline.order import psi6  # noqa: PLC0415
+
+        out["psi6"] = float(psi6(packing))
+    out["seconds"] = time.perf_counter() - start
+    out["device"] = device_name(xp)
+    return out
+
+
+# Rough per-operation CPU costs (seconds) of the NumPy kernels, for ``check`` only: they
+# order cases and give an order of magnitude, nothing more. Measure with a small study.
+_COST = {
+    "penetrable_per_particle": 2e-4,   # draw + raster S1 of one grain, per attempt
+    "dem_per_particle_step": 2e-6,     # one DEM step of one grain (contacts included)
+    "dem_steps": 2e3,                  # typical steps to remove all overlaps
+    "fft_per_pixel": 1e-7,             # one raster + FFT pass, per pixel
+    "s3_fft_passes_per_point": 2.0,    # FFT passes per (r1, theta) pair of S3
+}
+
+
+def estimate_seconds(case: CaseSpec) -> float:
+    """Order-of-magnitude CPU time of :func:`run_case` for a case (for ``check``).
+
+    Returns
+    -------
+    float
+        Seconds on one CPU core; a GPU is typically 10-100 times faster.
+    """
+    n = case.expected_particles
+    if case.packing == "penetrable":
+        tol = dict(case.options).get("tolerance", 1e-4)
+        # the accepted fraction's spread is ~0.4 d_eq/box: attempts grow as spread/tolerance
+        attempts = max(1.0, 0.4 * case.d_eq / case.box / max(tol, 1e-12))
+        cost = n * _COST["penetrable_per_particle"] * min(attempts, 1e4)
+    else:
+        cost = n * _COST["dem_per_particle_step"] * _COST["dem_steps"] * (1 + 4 * case.phi_target)
+    if case.s2 is not None:
+        pixels = (case.box / case.d_eq * case.s2.resolution) ** 2
+        cost += 3 * pixels * math.log2(max(pixels, 2)) * _COST["fft_per_pixel"] / 20
+    if case.s3 is not None:
+        pixels = (case.box / case.d_eq * case.s3.resolution) ** 2
+        passes = len(case.s3.r1) * len(case.s3.theta) * _COST["s3_fft_passes_per_point"]
+        cost += passes * pixels * math.log2(max(pixels, 2)) * _COST["fft_per_pixel"] / 20
+    return float(cost)
