@@ -79,10 +79,10 @@ def test_coverage_counts_overlaps():
     assert cov[100, 100] == 3
 
 
-def test_far_from_origin_float32_keeps_pixels():
-    """Box 10^4: float32 per-row arithmetic gives the same pixels as float64."""
+@pytest.mark.parametrize("box", [2.0e3, pytest.param(1.0e4, marks=pytest.mark.slow)])
+def test_far_from_origin_float32_keeps_pixels(box):
+    """Large boxes: float32 per-row arithmetic gives the same pixels as float64."""
     shape = pl.RegularPolygon(sides=5, d_eq=5.0)
-    box = 1.0e4
     rng = np.random.default_rng(2)
     x = rng.uniform(box - 50, box, 20)
     y = rng.uniform(box - 50, box, 20)
