@@ -310,7 +310,7 @@ def run_study(study, store: str | None = None, *, backend: str | None = None,
     path = str(store or spec.default_store)
     backend = backend or spec.backend
     layout = st.prepare(path, spec, create=False)  # refuses a foreign store before any work
-    status = st.read_status(path) if st._exists(path) else None
+    status = st.read_status(path) if st.exists(path) else None
     todo = [c for c in spec.cases if status is None or status[c.index] != st.STATUS["done"]]
     if not todo:
         st.append_history(path, f"run: all {len(spec.cases)} cases already done")

@@ -37,8 +37,9 @@ import numpy as np
 from .errors import StoreError
 from .study import StudySpec
 
-__all__ = ["open_study", "prepare", "write_result", "write_failure", "read_status",
-           "status_counts", "append_history", "set_history", "Layout", "INDEX_LEVELS"]
+__all__ = ["open_study", "open_dataset", "exists", "prepare", "write_result", "write_failure",
+           "read_status", "status_counts", "append_history", "set_history", "Layout",
+           "INDEX_LEVELS"]
 
 INDEX_LEVELS = ("shape", "sides", "kappa", "m", "phi_target", "packing", "replicate")
 STATUS = {"pending": 0, "done": 1, "failed": -1}
@@ -141,7 +142,8 @@ def _is_url(path: str) -> bool:
     return "://" in str(path)
 
 
-def _exists(path: str) -> bool:
+def exists(path: str) -> bool:
+    """Whether something exists at a store path or fsspec URL."""
     if _is_url(path):
         import fsspec  # noqa: PLC0415
 
@@ -277,7 +279,7 @@ def prepare(path: str, study: StudySpec, *, create: bool = True) -> Layout:
     """
     layout = Layout.of(study)
     path = str(path)
-    if _exists(path):
+    if exists(path):
         _check(path, study, layout)
         return layout
     if not create:
@@ -422,7 +424,7 @@ def open_dataset(path: str):
     import xarray as xr  # noqa: PLC0415
 
     path = str(path)
-    if not _exists(path):
+    if not exists(path):
         raise StoreError(f"{path}: no such store")
     try:
         ds = xr.open_zarr(path, consolidated=False, zarr_format=3)
