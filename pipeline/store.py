@@ -199,11 +199,12 @@ def _template(study: StudySpec, layout: Layout):
 
     cases = study.cases
     shapes = [c.shape() for c in cases]
-    coords = {"case": ("case", np.array([c.key for c in cases], dtype=_STR))}
+    coords = {"case": ("case", np.array([c.key for c in cases], dtype=_STR), ATTRS["case"])}
     if len(layout.r):
-        coords["r"] = ("r", layout.r)
+        coords["r"] = ("r", layout.r, ATTRS["r"])
     if layout.s3 is not None:
-        coords.update({k: (k, a) for k, a in zip(("r1", "r2", "theta"), layout.s3, strict=True)})
+        coords.update({k: (k, a, ATTRS[k])
+                       for k, a in zip(("r1", "r2", "theta"), layout.s3, strict=True)})
     ds = xr.Dataset(coords=coords)
     static = {
         "shape": np.array([c.family for c in cases], dtype=_STR),
@@ -220,7 +221,7 @@ def _template(study: StudySpec, layout: Layout):
         "status": np.zeros(len(cases), dtype=np.int8),
     }
     for name in layout.sweep_names:
-        values = [dict(c.sweep).get(name) for c in cases]
+        values = [c.sweep_coords.get(name) for c in cases]
         sample = next(v for v in values if v is not None)
         if isinstance(sample, str):
             static[name] = np.array([v or "" for v in values], dtype=_STR)
@@ -228,8 +229,8 @@ def _template(study: StudySpec, layout: Layout):
             static[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
     encoding = {}
     for name, values in static.items():
-        attrs = ATTRS.get(name) or {"description": f"swept packing option {name} (NaN or "
-                                    "empty for cases of the other packing)"}
+        attrs = ATTRS.get(name) or {"description": f"swept option {name.replace('_', '.', 1)} "
+                                    "(NaN or empty for cases of the other packing)"}
         ds[name] = ("case", values, attrs)
     encoding["status"] = {"chunks": (1,)}  # rewritten per case: one chunk each
     for name, (dims, tail, dtype, fill) in layout.result_vars().items():
@@ -300,6 +301,31 @@ def prepare(path: str, study: StudySpec, *, create: bool = True) -> Layout:
     return layout
 
 
+def _differences(old, new, prefix: str = "", limit: int = 4) -> str:
+    """The first few key paths where two normalized studies differ (for the refusal)."""
+    from .study import UNHASHED  # noqa: PLC0415
+
+    out = []
+
+    def walk(a, b, p):
+        if len(out) >= limit:
+            return
+        if isinstance(a, dict) and isinstance(b, dict):
+            for k in sorted(set(a) | set(b)):
+                if not p and k in UNHASHED:
+                    continue
+                where = f"{p}.{k}" if p else k
+                if k not in a or k not in b:
+                    out.append(f"{where} ({'added' if k not in a else 'removed'})")
+                else:
+                    walk(a[k], b[k], where)
+        elif a != b:
+            out.append(p or "(root)")
+
+    walk(old, new, prefix)
+    return ", ".join(out) or "its hash"
+
+
 def _check(path: str, study: StudySpec, layout: Layout) -> None:
     group = _group(path)
     attrs = dict(group.attrs)
@@ -307,10 +333,11 @@ def _check(path: str, study: StudySpec, layout: Layout) -> None:
         raise StoreError(f"{path}: exists but is not a pipeline store (no study_hash); "
                          "use another --store")
     if attrs["study_hash"] != study.hash:
+        diff = _differences(attrs.get("study_normalized", {}), study.normalized)
         raise StoreError(
             f"{path}: made by a different study ({attrs.get('study', '?')} "
-            f"{attrs['study_hash'][:12]}, this file is {study.name} {study.hash[:12]}); "
-            "use another --store or the original study file"
+            f"{attrs['study_hash'][:12]}, this file is {study.name} {study.hash[:12]}; "
+            f"differs in {diff}); use another --store or the original study file"
         )
     arrays = dict(group.arrays())
     for name, (_, tail, _, _) in layout.result_vars().items():

@@ -228,6 +228,15 @@ class CaseSpec:
         return s2_distances(self.s2)
 
     @property
+    def sweep_coords(self) -> dict:
+        """Swept option values as store coordinates, ``{"<packing>_<option>": value}``.
+
+        The packing prefix keeps them apart from the store's variables and from the keyword
+        arguments of ``Dataset.sel`` (``ds.sel(tolerance=...)`` means something else).
+        """
+        return {f"{self.packing}_{name}": v for name, v in self.sweep}
+
+    @property
     def expected_particles(self) -> int:
         """Particle count of the packing rule (DESIGN.md, "Geometry conventions")."""
         return expected_particles(self.packing, self.phi_target, self.box, self.d_eq)
@@ -265,11 +274,8 @@ class StudySpec:
 
     @property
     def sweep_names(self) -> tuple:
-        """Names of the swept options, in order of first appearance."""
-        names = []
-        for packing in self.packings:
-            names += [n for n, _ in self.sweeps.get(packing, ()) if n not in names]
-        return tuple(names)
+        """Store coordinates of the swept options, ``<packing>_<option>``, in file order."""
+        return tuple(f"{p}_{n}" for p in self.packings for n, _ in self.sweeps.get(p, ()))
 
     @property
     def r(self) -> np.ndarray:
@@ -585,6 +591,8 @@ def _cluster(errs, raw) -> ClusterSpec | None:
     out = {}
     for name, v in raw.items():
         p = f"cluster.{name}"
+        if name not in names:
+            continue  # reported by _mapping
         if name == "kind":
             got = _choice(errs, p, v, CLUSTER_KINDS)
         elif name in ("address", "scheduler_file"):
