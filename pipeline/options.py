@@ -26,13 +26,49 @@ class PenetrableOptions:
     Attributes
     ----------
     tolerance : float
-        Accept a realization when ``|phi_measured - phi| <= tolerance``.
+        Accept a realization when ``|phi_measured - phi| <= tolerance``, where
+        phi_measured is the exact union fraction and its error bound is subtracted from the
+        tolerance (see :mod:`pipeline.packing.penetrable`).
     max_attempts : int
-        Budget of rejected proposals before :class:`~pipeline.errors.PackingError`.
+        Budget of single-particle proposals before :class:`~pipeline.errors.PackingError`.
+    sweeps : float
+        Gibbs updates per particle inside the window after entering it (1 = every particle
+        redrawn once from its conditional law, which removes the bias of the approach).
+    window : float
+        The chain's final window is ``window * tolerance`` around phi; the rest of the
+        tolerance absorbs the chain estimator's per-move error and the exact check's error.
+    mix_window : float
+        Half-width of the window in which the Gibbs sweeps run when it is wider than the
+        final window (default 1e-4: the accumulated error of the chain estimator over a sweep
+        is of this order, so a narrower mixing window would be spurious precision; 0 mixes
+        in the final window itself, ~tolerance/1e-4 times slower).
+    rows_per_d_eq : int
+        Lines per ``d_eq`` of the chain's incremental estimator (exact in x).
+    batch : int
+        Proposals evaluated together for one particle (one vectorized call).
+    check_vertices : int
+        Vertices of the area-preserving polygonization of curved shapes in the exact check
+        (polygons are exact).
+    chain_vertices : int
+        Vertices of the area-preserving polygon that stands for a curved shape in the chain
+        (the exact check always uses the true shape's fine polygonization).
+    max_proposals_per_update : int
+        Proposals for one particle before it stays where it is (still an exact kernel).
+    max_checks : int
+        Exact checks before giving up with PackingError.
     """
 
     tolerance: float = 1e-4
     max_attempts: int = 1_000_000
+    sweeps: float = 1.0
+    window: float = 0.5
+    mix_window: float = 1e-4
+    rows_per_d_eq: int = 32
+    batch: int = 64
+    check_vertices: int = 256
+    chain_vertices: int = 128
+    max_proposals_per_update: int = 4096
+    max_checks: int = 20
 
 
 @dataclass(frozen=True)

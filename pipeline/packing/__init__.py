@@ -1,0 +1,1 @@
+"""Packers: penetrable (Boolean model at an exact fraction) and impenetrable (DEM)."""
