@@ -33,7 +33,8 @@ __all__ = ["make_figures", "draw_packing"]
 
 
 def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._]+", "-", text).strip("-")
+    """File-name form of a label: ``superellipse k=1.5 m=2`` -> ``superellipse_k1.5_m2``."""
+    return re.sub(r"[^A-Za-z0-9._]+", "-", text.replace("=", "").replace(" ", "_")).strip("-")
 
 
 def _grid(rows: int, cols: int, width: float, height: float):

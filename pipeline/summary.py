@@ -3,7 +3,8 @@
 Whatever the study, every *group* of cases (same shape, packing, target fraction and swept
 options; replicates pooled) gets one row of :func:`group_table`:
 
-- ``phi_mean``, ``phi_sd``: measured S1 over the replicates (paper §4.1);
+- ``phi_mean``, ``phi_sd``: measured S1 over the replicates (paper §4.1); ``phi_error``:
+  mean of ``|phi - phi_target|``;
 - ``s2_half_d``, ``s2_d``, ``s2_2d``: S2 at ``r = d_eq/2, d_eq, 2 d_eq`` (interpolated);
 - ``slope0``: S2'(0) from the one-sided second-order difference
   ``(-3 S2(0) + 4 S2(dr) - S2(2 dr)) / (2 dr)``, beside ``slope0_theory = -s/pi`` with
@@ -119,6 +120,7 @@ def case_table(ds) -> pd.DataFrame:
         }
         row.update({n: (ds[n].values[i].item() if hasattr(ds[n].values[i], "item")
                         else ds[n].values[i]) for n in sweeps})
+        row["phi_error"] = abs(row["phi"] - row["phi_target"])
         s = row["n_particles"] * float(v["perimeter"]) / box**2
         matrix = (1.0 - row["phi"]) if row["packing"] == "penetrable" else 1.0
         row["s"] = s
@@ -137,12 +139,10 @@ def case_table(ds) -> pd.DataFrame:
 
 
 def group_keys(cases: pd.DataFrame) -> list:
-    """Columns identifying a group: shape, packing, phi_target and swept options."""
-    fixed = {"index", "key", "shape", "family", "sides", "kappa", "m", "packing", "phi_target",
-             "replicate", "roundness", "phi", "n_particles", "seconds", "seconds_pack", "s",
-             "slope0_theory", "s2_half_d", "s2_d", "s2_2d", "slope0", "min_r", "min_depth",
-             "max_r", "max_height", "s3_origin", "psi6"}
-    return ["shape", "packing", "phi_target"] + [c for c in cases.columns if c not in fixed]
+    """Columns identifying a group: shape, packing, phi_target and the swept options
+    (store coordinates named ``<packing>_<option>``)."""
+    sweeps = [c for c in cases.columns if c.split("_", 1)[0] in ("penetrable", "impenetrable")]
+    return ["shape", "packing", "phi_target", *sweeps]
 
 
 def group_table(cases: pd.DataFrame) -> pd.DataFrame:
@@ -150,7 +150,8 @@ def group_table(cases: pd.DataFrame) -> pd.DataFrame:
     if cases.empty:
         return pd.DataFrame()
     keys = group_keys(cases)
-    metrics = [c for c in ("roundness", "n_particles", "s", "slope0", "slope0_theory",
+    metrics = [c for c in ("roundness", "n_particles", "phi_error", "s", "slope0",
+                           "slope0_theory",
                            "s2_half_d", "s2_d", "s2_2d", "min_r", "min_depth", "max_r",
                            "max_height", "s3_origin", "psi6", "seconds", "seconds_pack")
                if c in cases]
@@ -228,9 +229,7 @@ def format_summary(tables: dict, ds=None) -> str:
         lines += ["", "Table 6: roundness of regular polygons and the ellipse of equal "
                   "roundness", _fmt(tables["table6"], ".6f")]
     if sweeps:
-        view = groups[["n", "phi_mean", "phi_sd", "seconds_pack", "seconds"]].copy()
-        view["abs_phi_error"] = (cases.groupby(group_keys(cases), sort=False, dropna=False)
-                                 .apply(lambda g: (g["phi"] - g["phi_target"]).abs().mean()))
+        view = groups[["n", "phi_mean", "phi_sd", "phi_error", "seconds_pack", "seconds"]]
         lines += ["", f"Timing by {', '.join(sweeps)} (paper Table 5): packing and total "
                   "seconds per case", _fmt(view)]
     if "s3_origin" in groups:
