@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import textwrap
 from pathlib import Path
 
@@ -202,3 +203,72 @@ def test_real_run_case_end_to_end(tmp_path, client):
     assert np.all(np.abs(pen["phi"].values - 0.15) <= 1e-2)
     np.testing.assert_allclose(ds["s2"].values[:, 0], ds["phi"].values, atol=0.02)
     assert (ds["device"].values != "").all()
+
+
+def test_run_case_packs_once_and_measures_only_what_is_asked(monkeypatch):
+    """run_case against recording fakes of the kernels (their signatures are fixed)."""
+    import types
+
+    from pipeline.tasks import case_seeds, run_case
+
+    calls = []
+
+    class FakePacking:
+        def __init__(self, n):
+            self.x = self.y = self.angle = np.linspace(0, 1, n)
+            self.phi, self.n_particles, self.info = 0.3, n, {"steps": np.int64(7)}
+
+    def pack(shape, phi, box=100.0, packing="penetrable", seed=None, tolerance=1e-4,
+             backend="auto", **options):
+        calls.append(("pack", shape.label, phi, box, packing, seed, tolerance, backend,
+                      sorted(options)))
+        return FakePacking(4)
+
+    def s2(p, r, method="fft", resolution=32, n_lines=1, seed=None, backend="auto"):
+        calls.append(("s2", len(r), method, resolution, seed))
+        return np.full(len(r), 0.3)
+
+    def s3(p, r1, r2, theta, method="fft", resolution=32, n_triangles=1, seed=None,
+           backend="auto"):
+        calls.append(("s3", len(r1), len(r2), tuple(theta)))
+        return np.zeros((len(r1), len(r2), len(theta)))
+
+    def psi6(p):
+        calls.append(("psi6",))
+        return 0.5
+
+    for name, attrs in (("pipeline.packing", {"pack": pack}),
+                        ("pipeline.correlation", {"s2": s2, "s3": s3}),
+                        ("pipeline.order", {"psi6": psi6})):
+        monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attrs))
+
+    study = parse_study(textwrap.dedent("""\
+        study: fake
+        box: 30.0
+        shapes: [{polygon: {sides: 4}}]
+        penetrable: {tolerance: 1.0e-3}
+        outputs: {s2: {r_max: 2.0, dr: 0.5, resolution: 8}, psi6: false}
+        """))
+    imp, pen = study.cases
+    out = run_case(pen, "numpy")
+    assert calls == [("pack", "square", 0.5, 30.0, "penetrable", pen.seed, 1e-3, "numpy",
+                      sorted(n for n in pen.pack_options if n != "tolerance")),
+                     ("s2", 5, "fft", 8, case_seeds(pen)["s2"])]
+    assert set(out) == {"phi", "n_particles", "x", "y", "angle", "s2", "seconds",
+                        "seconds_pack", "device", "pack_info"}
+    assert out["device"] == "cpu" and out["pack_info"] == '{"steps": 7}'
+    calls.clear()
+    run_case(imp, "numpy")
+    assert calls[0][4] == "impenetrable" and "overlap" in calls[0][8]  # DEM options only here
+    assert [c[0] for c in calls] == ["pack", "s2"]  # no S3, no psi6: not asked
+    calls.clear()
+    three = parse_study(textwrap.dedent("""\
+        study: fake3
+        box: 30.0
+        packing: impenetrable
+        shapes: [{disk: {}}]
+        outputs: {s2: false, s3: {r1: [0, 1], r2: [0], theta: [0, 60]}}
+        """)).cases[0]
+    out = run_case(three, "numpy")
+    assert [c[0] for c in calls] == ["pack", "s3", "psi6"]
+    assert out["s3"].shape == (2, 1, 2) and "s2" not in out and out["psi6"] == 0.5
