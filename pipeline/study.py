@@ -50,8 +50,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from . import _validate as chk
 from .errors import InvalidParameter, StudyError
 from .options import ImpenetrableOptions, PenetrableOptions, S2Options, S3Options
 from .shapes import make_shape
@@ -89,22 +89,14 @@ _CHOICES = {
     ("s3", "method"): ("fft", "triangles"),
 }
 _RULES = {
-    ("penetrable", "tolerance"): {"gt": 0.0, "lt": 1.0},
-    ("penetrable", "max_attempts"): {"ge": 1},
-    ("impenetrable", "polygon_vertices"): {"ge": 4},
-    ("impenetrable", "sample_points"): {"ge": 1},
-    ("impenetrable", "k_n"): {"gt": 0.0},
-    ("impenetrable", "k_t"): {"ge": 0.0},
-    ("impenetrable", "gamma_n"): {"ge": 0.0},
-    ("impenetrable", "gamma_t"): {"ge": 0.0},
-    ("impenetrable", "mu"): {"ge": 0.0},
-    ("impenetrable", "dt"): {"gt": 0.0},
-    ("impenetrable", "max_steps"): {"ge": 1},
-    ("impenetrable", "density"): {"gt": 0.0},
-    ("s2", "r_max"): {"gt": 0.0},
-    ("s2", "dr"): {"gt": 0.0},
-    ("s2", "resolution"): {"ge": 1},
-    ("s2", "n_lines"): {"ge": 1},
+    **{("penetrable", k): r for k, r in {"tolerance": {"gt": 0.0, "lt": 1.0},
+                                         "max_attempts": {"ge": 1}}.items()},
+    **{("impenetrable", k): r for k, r in {
+        "polygon_vertices": {"ge": 4}, "sample_points": {"ge": 1}, "k_n": {"gt": 0.0},
+        "k_t": {"ge": 0.0}, "gamma_n": {"ge": 0.0}, "gamma_t": {"ge": 0.0}, "mu": {"ge": 0.0},
+        "dt": {"gt": 0.0}, "max_steps": {"ge": 1}, "density": {"gt": 0.0}}.items()},
+    **{("s2", k): r for k, r in {"r_max": {"gt": 0.0}, "dr": {"gt": 0.0},
+                                 "resolution": {"ge": 1}, "n_lines": {"ge": 1}}.items()},
     ("s3", "resolution"): {"ge": 1},
     ("s3", "n_triangles"): {"ge": 1},
 }
@@ -166,30 +158,19 @@ class CaseSpec:
         Position along the store's ``case`` dimension.
     key : str
         Stable, human-readable identifier (see :func:`case_key`).
-    family : str
-        ``polygon``, ``superellipse`` or ``disk``.
-    sides : int
-        Polygon sides; 0 otherwise.
-    kappa, m : float
-        Super-ellipse parameters (1, 1 for a disk); NaN for polygons.
-    phi_target : float
-        Target particle fraction.
-    packing : str
-        ``penetrable`` or ``impenetrable``.
-    replicate : int
-        Realization number, 0-based.
+    family, sides, kappa, m : str, int, float, float
+        ``polygon`` (``sides``; NaN kappa and m), ``superellipse`` or ``disk`` (1, 1); sides
+        is 0 for the latter two.
+    phi_target, packing, replicate : float, str, int
+        The sweep point (``penetrable`` or ``impenetrable``; replicates count from 0).
     seed : int
         The case's derived seed, ``0 <= seed < 2**64``.
     box, d_eq : float
         Box side and equivalent diameter (box units).
-    options : tuple of (str, object)
-        Every field of the packing's options record (swept ones at this case's value).
-    sweep : tuple of (str, object)
-        The swept option values of this case (also in ``options``).
-    s2, s3 : S2Options, S3Options or None
+    options, sweep : tuple of (str, object)
+        Every field of the packing's options record, and the swept ones among them.
+    s2, s3, psi6 : S2Options or None, S3Options or None, bool
         The requested outputs.
-    psi6 : bool
-        Whether to measure the hexatic order.
     """
 
     index: int
@@ -323,173 +304,18 @@ def case_seed(root: int, key: str) -> int:
     return int(ss.generate_state(1, dtype=np.uint64)[0])
 
 
-# --- YAML ----------------------------------------------------------------------------------
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads ``1e-4`` as a float (YAML 1.2) and records duplicate keys."""
-
-
-# PyYAML implements YAML 1.1, where ``1e-4`` (no dot) is a *string*: a classic trap for
-# tolerance-like keys. This resolver adds the YAML 1.2 forms.
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."),
-)
-
-
-def _construct_mapping(loader, node):
-    seen = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        if isinstance(key, (str, int, float, bool)) and key in seen:
-            loader.duplicates.append(f"{key!r} (line {key_node.start_mark.line + 1})")
-        seen.add(key if isinstance(key, (str, int, float, bool)) else id(key))
-    return yaml.SafeLoader.construct_mapping(loader, node, deep=True)
-
-
-_Loader.add_constructor("tag:yaml.org,2002:map", _construct_mapping)
-
-
-def _load_yaml(text: str, source: str):
-    loader = _Loader(text)
-    loader.duplicates = []
-    try:
-        data = loader.get_single_data()
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        what = " ".join(str(exc.problem or exc.context or "").split())
-        raise StudyError(f"{source}: YAML syntax error at {where}{what}") from None
-    except yaml.YAMLError as exc:
-        raise StudyError(f"{source}: YAML error: {' '.join(str(exc).split())}") from None
-    finally:
-        loader.dispose()
-    if loader.duplicates:
-        raise StudyError(f"{source}: duplicate key {', '.join(loader.duplicates)}")
-    return data
-
-
-# --- validation helpers --------------------------------------------------------------------
-_BAD = object()  # marks a value already reported
-
-
-def _show(v) -> str:
-    text = repr(v)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _number(errs, path, v, *, integer=False, gt=None, ge=None, lt=None, le=None):
-    """A finite number (integral floats accepted for integers), within the given bounds."""
-    if not _is_number(v) or not math.isfinite(v):
-        errs.append(f"{path} = {_show(v)}: must be {'an integer' if integer else 'a number'}")
-        return _BAD
-    if integer:
-        if float(v) != int(v):
-            errs.append(f"{path} = {_show(v)}: must be an integer")
-            return _BAD
-        v = int(v)
-    else:
-        v = float(v)
-    for bound, ok, word in ((gt, lambda a, b: a > b, ">"), (ge, lambda a, b: a >= b, ">="),
-                            (lt, lambda a, b: a < b, "<"), (le, lambda a, b: a <= b, "<=")):
-        if bound is not None and not ok(v, bound):
-            errs.append(f"{path} = {_show(v)}: must be {word} {bound:g}")
-            return _BAD
-    return v
-
-
-def _choice(errs, path, v, choices):
-    if not isinstance(v, str) or v not in choices:
-        errs.append(f"{path} = {_show(v)}: must be one of {', '.join(choices)}")
-        return _BAD
-    return v
-
-
-def _listed(errs, path, v, check):
-    """A scalar or a non-empty list of distinct items, each passed through ``check``."""
-    items = v if isinstance(v, list) else [v]
-    if not items:
-        errs.append(f"{path} = []: must not be empty")
-        return _BAD
-    out = []
-    for i, item in enumerate(items):
-        p = f"{path}[{i}]" if isinstance(v, list) else path
-        val = check(errs, p, item)
-        if val is _BAD:
-            continue
-        if val in out:
-            errs.append(f"{p} = {_show(item)}: duplicate value")
-            continue
-        out.append(val)
-    return out if len(out) == len(items) else _BAD
-
-
-def _mapping(errs, path, v, allowed=None):
-    if v is None:
-        return {}
-    if not isinstance(v, dict):
-        errs.append(f"{path} = {_show(v)}: must be a mapping")
-        return _BAD
-    bad = [k for k in v if not isinstance(k, str)]
-    for k in bad:
-        errs.append(f"{path}.{k!r}: keys must be strings")
-    if allowed is not None:
-        for k in v:
-            if isinstance(k, str) and k not in allowed:
-                hint = f"expected one of {', '.join(allowed)}" if allowed else "takes no keys"
-                where = f"{path}.{k}" if path else k
-                errs.append(f"{where} = {_show(v[k])}: unknown key ({hint})")
-    return v
-
-
-def _field_types(tp) -> set:
-    """Python types allowed by a dataclass annotation such as ``"float | None"``."""
-    text = tp if isinstance(tp, str) else getattr(tp, "__name__", str(tp))
-    names = {t.strip().split("[")[0] for t in text.split("|")}
-    table = {"float": float, "int": int, "str": str, "bool": bool, "None": type(None),
-             "list": list, "tuple": list, "Sequence": list}
-    return {table[n] for n in names if n in table} or {object}
-
-
-def _typed(errs, path, v, types, rules):
-    """Check one option value against its annotation; returns the coerced value."""
-    if v is None and type(None) in types:
-        return None
-    if bool in types and isinstance(v, bool):
-        return v
-    if list in types:
-        return _listed(errs, path, v, lambda e, p, x: _number(e, p, x, **rules))
-    if int in types and _is_number(v) and float in types:
-        return _number(errs, path, v, **rules)
-    if int in types and _is_number(v):
-        return _number(errs, path, v, integer=True, **rules)
-    if float in types and _is_number(v):
-        return _number(errs, path, v, **rules)
-    if str in types and isinstance(v, str):
-        return v
-    if object in types:
-        return v
-    names = " or ".join(sorted(t.__name__.replace("NoneType", "null") for t in types))
-    errs.append(f"{path} = {_show(v)}: must be of type {names}")
-    return _BAD
-
-
 def _options(errs, path, raw, cls, section, *, sweep, box=None):
     """Validate one option section against its dataclass; returns (values, sweeps)."""
     specs = {f.name: f for f in fields(cls)}
-    raw = _mapping(errs, path, raw, allowed=tuple(specs))
-    if raw is _BAD:
-        return _BAD, ()
+    raw = chk.mapping(errs, path, raw, allowed=tuple(specs))
+    if raw is chk.BAD:
+        return chk.BAD, ()
     values, sweeps = {}, []
     for name, f in specs.items():
         if name not in raw:
             continue
         p, v = f"{path}.{name}", raw[name]
-        types = _field_types(f.type)
+        types = chk.field_types(f.type)
         rules = dict(_RULES.get((section, name), {}))
         if section == "s3" and name in ("r1", "r2"):
             rules.update(ge=0.0, **({"le": box / 2} if box is not None else {}))
@@ -498,22 +324,22 @@ def _options(errs, path, raw, cls, section, *, sweep, box=None):
         choices = _CHOICES.get((section, name))
         if choices:
             def check(e, q, x, choices=choices):
-                return _choice(e, q, x, choices)
+                return chk.choice(e, q, x, choices)
         else:
             def check(e, q, x, types=types, rules=rules):
-                return _typed(e, q, x, types, rules)
+                return chk.typed(e, q, x, types, rules)
         if isinstance(v, list) and list not in types:
             if not sweep:
-                errs.append(f"{p} = {_show(v)}: must be a single value (outputs are not swept)")
+                errs.append(f"{p} = {chk.show(v)}: must be a single value (outputs are not swept)")
                 continue
-            got = _listed(errs, p, v, check)
-            if got is not _BAD:
+            got = chk.listed(errs, p, v, check)
+            if got is not chk.BAD:
                 values[name] = got[0]
                 if len(got) > 1:
                     sweeps.append((name, tuple(got)))
             continue
         got = check(errs, p, v)
-        if got is not _BAD:
+        if got is not chk.BAD:
             values[name] = tuple(got) if isinstance(got, list) else got
     return values, tuple(sweeps)
 
@@ -531,13 +357,13 @@ def _build(errs, path, cls, values):
 def _shapes(errs, raw, d_eq, box):
     """``shapes:`` -> list of (path, family, {param: [values]}), plus the expanded shapes."""
     if not isinstance(raw, list) or not raw:
-        errs.append(f"shapes = {_show(raw)}: must be a non-empty list of {{family: {{...}}}}")
+        errs.append(f"shapes = {chk.show(raw)}: must be a non-empty list of {{family: {{...}}}}")
         return [], []
     entries, expanded, seen = [], [], {}
     for i, item in enumerate(raw):
         p = f"shapes[{i}]"
         if not isinstance(item, dict) or len(item) != 1:
-            errs.append(f"{p} = {_show(item)}: must be one mapping {{family: {{params}}}}, "
+            errs.append(f"{p} = {chk.show(item)}: must be one mapping {{family: {{params}}}}, "
                         f"family one of {', '.join(FAMILY_PARAMS)}")
             continue
         (family, params), = item.items()
@@ -546,8 +372,8 @@ def _shapes(errs, raw, d_eq, box):
                         f"(expected one of {', '.join(FAMILY_PARAMS)})")
             continue
         p = f"{p}.{family}"
-        params = _mapping(errs, p, params, allowed=FAMILY_PARAMS[family])
-        if params is _BAD:
+        params = chk.mapping(errs, p, params, allowed=FAMILY_PARAMS[family])
+        if params is chk.BAD:
             continue
         if family == "polygon" and "sides" not in params:
             errs.append(f"{p}.sides: missing (a polygon needs its number of sides)")
@@ -557,8 +383,9 @@ def _shapes(errs, raw, d_eq, box):
             v = params.get(name, SHAPE_DEFAULTS.get(name))
             rule = {"sides": dict(integer=True, ge=3), "kappa": dict(ge=1.0),
                     "m": dict(ge=0.5, le=1e4)}[name]
-            got = _listed(errs, f"{p}.{name}", v, lambda e, q, x, r=rule: _number(e, q, x, **r))
-            if got is not _BAD:
+            got = chk.listed(errs, f"{p}.{name}", v,
+                             lambda e, q, x, r=rule: chk.number(e, q, x, **r))
+            if got is not chk.BAD:
                 lists[name] = got
         if len(lists) != len(FAMILY_PARAMS[family]):
             continue
@@ -567,7 +394,7 @@ def _shapes(errs, raw, d_eq, box):
             params = dict(zip(lists, combo, strict=True))
             sig = (family, tuple(sorted(params.items())))
             if sig in seen:
-                errs.append(f"{p} = {_show(params)}: duplicate shape (already in {seen[sig]})")
+                errs.append(f"{p} = {chk.show(params)}: duplicate shape (already in {seen[sig]})")
                 continue
             seen[sig] = p
             try:
@@ -585,35 +412,35 @@ def _shapes(errs, raw, d_eq, box):
 
 def _cluster(errs, raw) -> ClusterSpec | None:
     names = tuple(f.name for f in fields(ClusterSpec))
-    raw = _mapping(errs, "cluster", raw, allowed=names)
-    if raw is _BAD:
+    raw = chk.mapping(errs, "cluster", raw, allowed=names)
+    if raw is chk.BAD:
         return None
     out = {}
     for name, v in raw.items():
         p = f"cluster.{name}"
         if name not in names:
-            continue  # reported by _mapping
+            continue  # reported by chk.mapping
         if name == "kind":
-            got = _choice(errs, p, v, CLUSTER_KINDS)
+            got = chk.choice(errs, p, v, CLUSTER_KINDS)
         elif name in ("address", "scheduler_file"):
-            got = v if isinstance(v, str) and v else _BAD
-            if got is _BAD:
-                errs.append(f"{p} = {_show(v)}: must be a non-empty string")
+            got = v if isinstance(v, str) and v else chk.BAD
+            if got is chk.BAD:
+                errs.append(f"{p} = {chk.show(v)}: must be a non-empty string")
         elif name == "memory_limit":
-            got = str(v) if isinstance(v, str) or _is_number(v) else _BAD
-            if got is _BAD:
-                errs.append(f"{p} = {_show(v)}: must be a size such as '4GiB'")
+            got = str(v) if isinstance(v, str) or chk.is_number(v) else chk.BAD
+            if got is chk.BAD:
+                errs.append(f"{p} = {chk.show(v)}: must be a size such as '4GiB'")
         elif name in ("resources", "options"):
-            got = _mapping(errs, p, v)
-            if got is not _BAD and name == "resources":
+            got = chk.mapping(errs, p, v)
+            if got is not chk.BAD and name == "resources":
                 for k, amount in got.items():
-                    if _number(errs, f"{p}.{k}", amount, gt=0.0) is _BAD:
-                        got = _BAD
+                    if chk.number(errs, f"{p}.{k}", amount, gt=0.0) is chk.BAD:
+                        got = chk.BAD
         elif name == "timeout":
-            got = _number(errs, p, v, gt=0.0)
+            got = chk.number(errs, p, v, gt=0.0)
         else:  # n_workers, threads_per_worker, jobs, window, retries
-            got = _number(errs, p, v, integer=True, ge=0 if name == "retries" else 1)
-        if got is not _BAD:
+            got = chk.number(errs, p, v, integer=True, ge=0 if name == "retries" else 1)
+        if got is not chk.BAD:
             out[name] = got
     if out.get("address") and out.get("scheduler_file"):
         errs.append("cluster.address: give either address or scheduler_file, not both")
@@ -624,9 +451,9 @@ def _cluster(errs, raw) -> ClusterSpec | None:
 
 
 def _outputs(errs, raw, box):
-    raw = _mapping(errs, "outputs", raw, allowed=("s2", "s3", "psi6"))
-    if raw is _BAD:
-        return _BAD
+    raw = chk.mapping(errs, "outputs", raw, allowed=("s2", "s3", "psi6"))
+    if raw is chk.BAD:
+        return chk.BAD
     out = {}
     for name, cls, default_on in (("s2", S2Options, True), ("s3", S3Options, False)):
         v = raw.get(name, {} if default_on else None)
@@ -636,7 +463,7 @@ def _outputs(errs, raw, box):
         if v is True:
             v = {}
         values, _ = _options(errs, f"outputs.{name}", v, cls, name, sweep=False, box=box)
-        if values is _BAD:
+        if values is chk.BAD:
             continue
         opts = _build(errs, f"outputs.{name}", cls, values)
         if opts is None:
@@ -655,7 +482,7 @@ def _outputs(errs, raw, box):
         out[name] = opts
     psi6 = raw.get("psi6", True)
     if not isinstance(psi6, bool):
-        errs.append(f"outputs.psi6 = {_show(psi6)}: must be true or false")
+        errs.append(f"outputs.psi6 = {chk.show(psi6)}: must be true or false")
     out["psi6"] = bool(psi6) if isinstance(psi6, bool) else True
     return out
 
@@ -690,7 +517,7 @@ def load_study(path) -> StudySpec:
 
 def parse_study(text: str, source: str = "<study>") -> StudySpec:
     """Validate the text of a study file (see :func:`load_study`)."""
-    raw = _load_yaml(text, source)
+    raw = chk.load_yaml(text, source)
     if raw is None:
         raise StudyError(f"{source}: the study file is empty")
     if not isinstance(raw, dict):
@@ -698,7 +525,7 @@ def parse_study(text: str, source: str = "<study>") -> StudySpec:
                          f"got {type(raw).__name__}")
     errs: list[str] = []
     allowed = REQUIRED + tuple(TOP_DEFAULTS)
-    _mapping(errs, "", raw, allowed=allowed)
+    chk.mapping(errs, "", raw, allowed=allowed)
     for k in REQUIRED:
         if k not in raw:
             errs.append(f"{k}: missing (required)")
@@ -706,33 +533,34 @@ def parse_study(text: str, source: str = "<study>") -> StudySpec:
 
     name = get("study")
     if "study" in raw and (not isinstance(name, str) or not re.fullmatch(r"[\w.-]+", name)):
-        errs.append(f"study = {_show(name)}: must be a name of letters, digits, '_', '.', '-'")
+        errs.append(f"study = {chk.show(name)}: must be a name of letters, digits, '_', '.', '-'")
     description = get("description")
     if not isinstance(description, str):
-        errs.append(f"description = {_show(description)}: must be a string")
-    seed = _number(errs, "seed", get("seed"), integer=True, ge=0, lt=2.0**128)
-    box = _number(errs, "box", get("box"), gt=0.0)
-    d_eq = _number(errs, "d_eq", get("d_eq"), gt=0.0)
-    replicates = _number(errs, "replicates", get("replicates"), integer=True, ge=1)
-    packings = _listed(errs, "packing", get("packing"), lambda e, p, v: _choice(e, p, v, PACKINGS))
-    phis = _listed(errs, "phi", get("phi"), lambda e, p, v: _number(e, p, v, gt=0.0, lt=1.0))
-    backend = _choice(errs, "backend", get("backend"), BACKENDS)
-    box_ok = box if box is not _BAD else None
-    d_ok = d_eq if d_eq is not _BAD else 5.0
+        errs.append(f"description = {chk.show(description)}: must be a string")
+    seed = chk.number(errs, "seed", get("seed"), integer=True, ge=0, lt=2.0**128)
+    box = chk.number(errs, "box", get("box"), gt=0.0)
+    d_eq = chk.number(errs, "d_eq", get("d_eq"), gt=0.0)
+    replicates = chk.number(errs, "replicates", get("replicates"), integer=True, ge=1)
+    packings = chk.listed(errs, "packing", get("packing"),
+                          lambda e, p, x: chk.choice(e, p, x, PACKINGS))
+    phis = chk.listed(errs, "phi", get("phi"), lambda e, p, x: chk.number(e, p, x, gt=0, lt=1))
+    backend = chk.choice(errs, "backend", get("backend"), BACKENDS)
+    box_ok = box if box is not chk.BAD else None
+    d_ok = d_eq if d_eq is not chk.BAD else 5.0
     entries, shapes = [], []
     if "shapes" in raw:
         entries, shapes = _shapes(errs, raw["shapes"], d_ok, box_ok)
 
-    pack_values, pack_opts, sweeps = {}, {}, {}
+    pack_opts, sweeps = {}, {}
     for section, cls in _OPTION_CLASSES.items():
         values, sw = _options(errs, section, get(section), cls, section, sweep=True)
-        if values is _BAD:
+        if values is chk.BAD:
             continue
-        pack_values[section], sweeps[section] = values, sw
+        sweeps[section] = sw
         pack_opts[section] = _build(errs, section, cls, values)
         for opt, vals in sw:  # every swept value must be acceptable to the record too
             for v in vals[1:]:
-                _build(errs, f"{section}.{opt} = {_show(v)}", cls, {**values, opt: v})
+                _build(errs, f"{section}.{opt} = {chk.show(v)}", cls, {**values, opt: v})
     outputs = _outputs(errs, get("outputs"), box_ok)
     cluster = _cluster(errs, get("cluster"))
 
