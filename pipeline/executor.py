@@ -34,6 +34,7 @@ import traceback
 import uuid
 from collections.abc import Callable, Iterable
 
+from .backend import get_namespace
 from .errors import PipelineError, StoreError
 from .study import ClusterSpec
 
@@ -118,8 +119,10 @@ def connect(spec: ClusterSpec, *, scheduler: str | None = None, workers: int | N
             kwargs = {"resources": dict(spec.resources)} if spec.resources else {}
             if spec.memory_limit:
                 kwargs["memory_limit"] = spec.memory_limit
+            # ":0": a free port for the scheduler's HTTP routes; the default 8787 clashes
+            # (and warns on stderr) when two runs share a machine
             cluster = LocalCluster(n_workers=n, threads_per_worker=threads, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR,
+                                   dashboard_address=":0", silence_logs=logging.ERROR,
                                    **kwargs, **spec.options)
             client = Client(cluster, timeout=timeout)
             desc = f"LocalCluster {n} workers x {threads} threads"
@@ -310,6 +313,11 @@ def run_study(study, store: str | None = None, *, backend: str | None = None,
     path = str(store or spec.default_store)
     backend = backend or spec.backend
     layout = st.prepare(path, spec, create=False)  # refuses a foreign store before any work
+    local = client is None and not (scheduler or spec.cluster.address
+                                    or spec.cluster.scheduler_file) \
+        and spec.cluster.kind == "local"
+    if backend == "cupy" and local:
+        get_namespace("cupy")  # BackendUnavailable now rather than one failure per case
     status = st.read_status(path) if st.exists(path) else None
     todo = [c for c in spec.cases if status is None or status[c.index] != st.STATUS["done"]]
     if not todo:

@@ -15,6 +15,11 @@ Life cycle (DESIGN.md, "Store" and "Pitfalls"):
 3. Store attributes (provenance, ``history``) are updated through ``zarr`` directly from the
    coordinator, because region writes do not touch attributes.
 
+Besides the variables of DESIGN.md's table the store holds ``error`` (message of a failed
+case), ``seconds_pack`` (packing time alone), ``pack_info`` (JSON of the packer's report),
+``roundness``, ``perimeter`` and ``n_expected`` (per case, from the shape), and one
+``<packing>_<option>`` coordinate per swept packing option (see :data:`ATTRS`).
+
 A store is read with :func:`open_study` (``case`` as a pandas MultiIndex of the parameters)
 or plain ``xarray.open_zarr``. No consolidated metadata is used anywhere (it is not part of
 Zarr v3, and per-task consolidation races).

@@ -298,3 +298,16 @@ def test_summary_adapts_to_what_the_store_holds(tmp_path):
     assert tables["groups"].shape[0] == 2
     assert [p.rsplit("/", 1)[-1] for p in make_figures(ds, tmp_path / "f")] == \
         ["packing_superellipse_k1.5_m1.5.png"]
+
+
+def test_cupy_without_a_gpu_is_refused_before_anything_starts(tmp_path, capsys):
+    from pipeline.backend import cupy_available
+
+    if cupy_available():
+        pytest.skip("this machine has a GPU")
+    study = tmp_path / "ok.yaml"
+    study.write_text(GOOD)
+    code, out, err = _main(capsys, "run", study, "--store", tmp_path / "s.zarr", "--backend",
+                           "cupy")
+    assert code == 2 and err.count("\n") == 1 and "CuPy" in err
+    assert not (tmp_path / "s.zarr").exists()

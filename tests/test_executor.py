@@ -97,7 +97,7 @@ def test_a_killed_worker_is_survived_and_its_case_rerun(tmp_path, tiny_study):
     path = str(tmp_path / "tiny.zarr")
     task = functools.partial(_killer_task, marker_dir=str(tmp_path))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=50) as cluster, \
+                      dashboard_address=":0", silence_logs=50) as cluster, \
             Client(cluster) as client:
         ds = ex.run_study(tiny_study, store=path, task=task, client=client, progress=False)
     marker = tmp_path / f"{parse_study(TINY).cases[1].key}.attempt"
