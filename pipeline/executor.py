@@ -38,7 +38,8 @@ from .backend import get_namespace
 from .errors import PipelineError, StoreError
 from .study import ClusterSpec
 
-__all__ = ["ClusterError", "connect", "run_cases", "gpu_resources", "default_window"]
+__all__ = ["run_study", "run_cases", "connect", "ClusterError", "gpu_resources", "default_window",
+           "local_size"]
 
 JOBQUEUE = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster",
             "lsf": "LSFCluster", "htcondor": "HTCondorCluster", "oar": "OARCluster",
@@ -343,7 +344,8 @@ def run_study(study, store: str | None = None, *, backend: str | None = None,
         else:
             desc = f"client {client.scheduler.address}"
         st.prepare(path, spec, create=True)
-        name = getattr(task, "__qualname__", None) if task is not None else None
+        func = getattr(task, "func", task)  # a functools.partial names its function
+        name = getattr(func, "__qualname__", None) if task is not None else None
         line = (f"run {spec.name}: pipeline {st.versions().get('pipeline', '?')} "
                 f"(git {st.git_revision()[:12]}), {len(todo)} of {len(spec.cases)} cases "
                 f"to run on {desc}, backend {backend}" + (f", task {name}" if name else ""))
