@@ -311,3 +311,28 @@ def test_cupy_without_a_gpu_is_refused_before_anything_starts(tmp_path, capsys):
                            "cupy")
     assert code == 2 and err.count("\n") == 1 and "CuPy" in err
     assert not (tmp_path / "s.zarr").exists()
+
+
+def _kernels_ready() -> bool:
+    try:
+        from pipeline.correlation import s2  # noqa: F401
+        from pipeline.packing import pack  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _kernels_ready(), reason="pipeline.packing.pack / "
+                    "pipeline.correlation.s2 not available yet")
+def test_quickstart_runs_in_under_a_minute(tmp_path):
+    """The shipped quickstart with the real kernels, cluster start included."""
+    env = subprocess_env()
+    env.pop("PIPELINE_TASK")
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "pipeline", "run", "studies/quickstart.yaml",
+                           "--store", str(tmp_path / "q.zarr"), "--quiet"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=300)
+    seconds = time.perf_counter() - start
+    assert proc.returncode == 0, proc.stderr
+    assert seconds < 60, seconds
