@@ -171,28 +171,33 @@ def chord_covariogram(shape, r, psi, n_lines: int = 4096, xp=np):
     psi : array (M,)
         Directions (radians) of the translation in the particle frame.
     n_lines : int
-        Lines (midpoint rule in the perpendicular offset s over ``[-R, R]``, R the
-        circumradius). The integrand is continuous: O(Δs²) error at polygon vertices and
-        O(Δs^1.5) at the tangent lines of curved shapes.
+        Lines across the particle's extent ``[y_min, y_max]`` perpendicular to ``e_ψ``, at
+        offsets ``s = y_min + (y_max - y_min)(1 - cos τ)/2`` for midpoints τ in (0, π): the
+        substitution clusters lines at the tangent lines, where the chord of a curved shape
+        grows like ``sqrt(s - y_min)``, and makes the integrand smooth there (the plain
+        midpoint rule in s would be O(ds^1.5)). Elsewhere the integrand is continuous with
+        kinks (polygon vertices, ``ℓ = r``): O(n_lines⁻²).
 
     Returns
     -------
     ndarray (M, K)
     """
-    R = shape.circumradius
-    ds = 2.0 * R / n_lines
-    s = -R + (np.arange(n_lines) + 0.5) * ds
     psi = np.asarray(psi, dtype=np.float64).reshape(-1)
     r = np.asarray(r, dtype=np.float64)
+    tau = (np.arange(n_lines) + 0.5) * (np.pi / n_lines)
     out = np.empty((len(psi), len(r)))
     block = max(1, 1_000_000 // n_lines)
     for k in range(0, len(psi), block):
         # lines parallel to e_psi are horizontal for the particle rotated by -psi
-        ang = xp.asarray(-psi[k : k + block, None])
-        lo, hi = shape.chord(xp, xp.asarray(s)[None, :], ang)
+        ang = -psi[k : k + block, None]
+        _, _, y0, y1 = (np.asarray(e) for e in shape.half_extents(np, ang))
+        s = y0 + (y1 - y0) * 0.5 * (1.0 - np.cos(tau))[None, :]            # (b, n_lines)
+        w = (y1 - y0) * 0.5 * np.sin(tau)[None, :] * (np.pi / n_lines)      # ds
+        lo, hi = shape.chord(xp, xp.asarray(s), xp.asarray(ang))
         ell = hi - lo
         ell = np.maximum(ell if xp is np else ell.get(), 0.0)               # (b, n_lines)
-        out[k : k + block] = np.maximum(ell[:, None, :] - r[None, :, None], 0.0).sum(-1) * ds
+        out[k : k + block] = (np.maximum(ell[:, None, :] - r[None, :, None], 0.0)
+                              * w[:, None, :]).sum(-1)
     return out
 
 
