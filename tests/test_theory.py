@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from corr_helpers import boolean_count, boolean_realization, rsa
+from corr_helpers import boolean_count, boolean_realization
 
 import pipeline as pl
 from pipeline import theory as th
@@ -71,7 +71,7 @@ def test_ellipse_closed_form_is_the_affine_disk():
 def _shapely_triple(shape, a, b, n=2048):
     p = shapely.Polygon(shape.polygon(n, "area"))
     out = []
-    for va, vb in zip(a, b):
+    for va, vb in zip(a, b, strict=True):
         q = shapely.affinity.translate(p, *va)
         s = shapely.affinity.translate(p, *vb)
         out.append(p.intersection(q).intersection(s).area)
@@ -182,7 +182,7 @@ def test_pair_list_periodic_images():
     x, y = np.array([1.0, 19.0]), np.array([10.0, 10.0])
     i, j, dx, dy, w = pair_list(x, y, 20.0, 6.0)
     # the two particles are 2 apart through the seam; each sees its own images at 20 only
-    assert sorted(zip(i, j, np.round(dx, 9), dy, w)) == [(0, 1, -2.0, 0.0, 2.0)]
+    assert sorted(zip(i, j, np.round(dx, 9), dy, w, strict=True)) == [(0, 1, -2.0, 0.0, 2.0)]
 
 
 def test_exact_s2_cross_term_matches_shapely():
