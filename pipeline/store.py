@@ -306,15 +306,17 @@ def prepare(path: str, study: StudySpec, *, create: bool = True) -> Layout:
     return layout
 
 
-def _differences(old, new, prefix: str = "", limit: int = 4) -> str:
-    """The first few key paths where two normalized studies differ (for the refusal)."""
+def _differences(old, new, prefix: str = "") -> list[str]:
+    """Key paths where two normalized studies differ, e.g. ``["phi", "penetrable.x (added)"]``.
+
+    A key present only in ``new`` is marked ``(added)``: an option introduced by a newer
+    version of the package (its default filled in), which does not make the stores differ.
+    """
     from .study import UNHASHED  # noqa: PLC0415
 
     out = []
 
     def walk(a, b, p):
-        if len(out) >= limit:
-            return
         if isinstance(a, dict) and isinstance(b, dict):
             for k in sorted(set(a) | set(b)):
                 if not p and k in UNHASHED:
@@ -328,7 +330,7 @@ def _differences(old, new, prefix: str = "", limit: int = 4) -> str:
             out.append(p or "(root)")
 
     walk(old, new, prefix)
-    return ", ".join(out) or "its hash"
+    return out
 
 
 def _check(path: str, study: StudySpec, layout: Layout) -> None:
@@ -337,8 +339,10 @@ def _check(path: str, study: StudySpec, layout: Layout) -> None:
     if "study_hash" not in attrs:
         raise StoreError(f"{path}: exists but is not a pipeline store (no study_hash); "
                          "use another --store")
-    if attrs["study_hash"] != study.hash:
-        diff = _differences(attrs.get("study_normalized", {}), study.normalized)
+    diffs = [d for d in _differences(attrs.get("study_normalized", {}), study.normalized)
+             if not d.endswith("(added)")]
+    if attrs["study_hash"] != study.hash and (diffs or "study_normalized" not in attrs):
+        diff = ", ".join(diffs[:4]) or "its hash"
         raise StoreError(
             f"{path}: made by a different study ({attrs.get('study', '?')} "
             f"{attrs['study_hash'][:12]}, this file is {study.name} {study.hash[:12]}; "
