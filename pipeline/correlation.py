@@ -204,7 +204,10 @@ def autocorrelation(xp, img):
     ``C[j, i]`` is the lag ``(i, j)`` pixels (x, y), exact on the lattice (Wiener-Khinchin).
     """
     F = xp.fft.rfft2(img)
-    return xp.fft.irfft2(F * xp.conj(F), s=img.shape) / (img.shape[0] * img.shape[1])
+    C = xp.fft.irfft2(F * xp.conj(F), s=img.shape) / (img.shape[0] * img.shape[1])
+    # lag 0 directly (for a binary image the exact pixel fraction), free of FFT rounding
+    C[0, 0] = (img * img).mean()
+    return C
 
 
 def cross_correlation(xp, t_img, F_img):
@@ -353,7 +356,9 @@ def ring_average(xp, C, rho_px, n_half: int | None = None):
     for s in range(0, rho_px.shape[0], block):
         rr = rho_px[s : s + block, None]
         out.append(interpolate(xp, C, rr * cs, rr * sn, profile).mean(axis=1))
-    return xp.concatenate(out) if out else xp.zeros(0)
+    out = xp.concatenate(out) if out else xp.zeros(0)
+    # r = 0 is the lattice value itself (the interpolation would round it)
+    return xp.where(rho_px == 0, C[0, 0], out)
 
 
 def s2_fft(xp, pack: Packing, r: np.ndarray, resolution, phase: str = "particle",
