@@ -139,6 +139,21 @@ def test_s2_fft_ellipse_against_polygonized_exact():
     assert np.abs(pl.s2(pack, r) - exact).max() < 1e-3
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("shape, n_vertices", [(PENT, 5), (TRI, 3), (ELL, 16)],
+                         ids=["pentagon", "triangle", "ellipse"])
+def test_s2_fft_single_raster_error_over_configurations(shape, n_vertices):
+    # the single-raster error is the raster's lattice-count noise; at box 100 and 32 px per
+    # d_eq it stays within the targets for every configuration
+    for seed in range(3):
+        pack = rsa(shape, 100.0, 0.4, 100 + seed)
+        exact = th.exact_s2(pack, R_EXACT, n_angles=256, n_vertices=n_vertices)
+        err = pl.s2(pack, R_EXACT) - exact
+        print(f"{shape.label} seed {seed}: mean {np.abs(err).mean():.2e} "
+              f"max {np.abs(err).max():.2e} at r=0 {err[0]:.2e}")
+        assert np.abs(err).mean() < 2e-4 and np.abs(err).max() < 6e-4
+
+
 def test_s2_slope_at_origin_is_minus_s_over_pi(exact100):
     pack, _ = exact100["pentagon"]
     s = pack.n_particles * PENT.perimeter / pack.box**2   # no overlaps: all perimeter is surface

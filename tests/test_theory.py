@@ -162,7 +162,7 @@ def test_boolean_s2_matches_mean_of_realizations(shape):
     assert np.abs(z).max() < 4.0, z
 
 
-@pytest.mark.parametrize("shape", [DISK, PENT], ids=lambda s: s.label)
+@pytest.mark.parametrize("shape", [DISK, PENT, ELL], ids=lambda s: s.label)
 def test_boolean_s3_matches_mean_of_realizations(shape):
     box, phi, n_real = 40.0, 0.4, 30
     N = boolean_count(shape, phi, box)
