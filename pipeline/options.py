@@ -75,27 +75,47 @@ class PenetrableOptions:
 class ImpenetrableOptions:
     """DEM relaxation of random overlapping poses (paper §2.1, Table 2, eqs. 5-13).
 
+    Units: box units for lengths, mass = ``density`` x area, time such that the defaults
+    give a contact period of ~0.2 for d_eq = 5 (only ratios matter for the final pack).
+
     Attributes
     ----------
     overlap : {"exact", "sampled"}
-        Overlap area and centroid by convex polygon clipping, or by the paper's uniform point
-        sampling of the pair's bounding rectangle.
+        Overlap area and centroid by convex polygon clipping (fast), or by the paper's
+        uniform point sampling of the pair's bounding rectangle (``sample_points`` points).
     polygon_vertices : int
         Vertices of the area-preserving polygonization of curved shapes (``exact``).
     sample_points : int
-        Points per pair for ``sampled`` (the paper uses >= 10^6).
+        Points per pair for ``sampled`` (the paper uses >= 10^6; slow on a CPU).
     k_n, k_t : float
-        Normal and tangential spring constants (force per length).
-    gamma_n, gamma_t : float
-        Normal and tangential viscous damping (force per velocity).
+        Normal spring constant (force per ``sqrt(2 S_o / pi)``, eq. 5) and tangential one
+        (eq. 8, acting on the tangential slip of one step).
+    gamma_n, gamma_t : float or None
+        Normal and tangential viscous damping (force per velocity, eqs. 7 and 9); None:
+        ``damping`` times the critical damping ``2 sqrt(k_n m / 2)`` and half of gamma_n.
+    damping : float
+        Normal damping ratio used when ``gamma_n`` is None.
     mu : float
         Coulomb friction coefficient.
     dt : float or None
-        Time step; None picks a fraction of the contact period ``2 pi sqrt(mass/k_n)``.
+        Time step; None: ``dt_fraction`` times the contact period ``2 pi sqrt(m / (2 k_n))``.
+    dt_fraction : float
+        Time step as a fraction of the contact period when ``dt`` is None.
     max_steps : int
         Step budget before :class:`~pipeline.errors.PackingError`.
     density : float
         Mass per unit area of the particles.
+    margin : float
+        Contact shapes are the particles scaled by ``1 + margin`` (curved shapes' polygons
+        further, to contain the true curve): relaxing them to zero overlap leaves the true
+        shapes a gap; the DEM stops as soon as the true shapes are certified disjoint.
+    skin : float
+        Verlet-list skin (box units); the list is rebuilt after a move of ``skin / 2``.
+    check_every : int
+        Steps between tests of the true shapes of the overlapping contact pairs.
+    patience : int
+        Steps without a 0.1 % decrease of the total contact overlap before the DEM declares
+        the pack jammed (PackingError).
     """
 
     overlap: str = "exact"
@@ -103,12 +123,18 @@ class ImpenetrableOptions:
     sample_points: int = 1_000_000
     k_n: float = 1.0e4
     k_t: float = 5.0e3
-    gamma_n: float = 50.0
-    gamma_t: float = 25.0
+    gamma_n: float | None = None
+    gamma_t: float | None = None
+    damping: float = 0.6
     mu: float = 0.3
     dt: float | None = None
+    dt_fraction: float = 0.06
     max_steps: int = 200_000
     density: float = 1.0
+    margin: float = 1.0e-3
+    skin: float = 0.5
+    check_every: int = 5
+    patience: int = 20_000
 
 
 @dataclass(frozen=True)
