@@ -85,7 +85,8 @@ def _arc_points(dist, alpha, r, reach, M):
     return row, k
 
 
-def exact_s2(pack, r, n_angles: int = 512, n_vertices: int = 64, chunk: int | None = None):
+def exact_s2(pack, r, n_angles: int = 512, n_vertices: int = 64, chunk: int | None = None,
+             overlap_tol: float = 1e-6):
     """Exact orientation-averaged S2 of a configuration of non-overlapping particles.
 
     ``S2(r) = (1/L²) Σ_{i,j,images} (1/2π) ∮ |K_i ∩ (K_j - r e_ψ)| dψ``.
@@ -102,6 +103,15 @@ def exact_s2(pack, r, n_angles: int = 512, n_vertices: int = 64, chunk: int | No
         Polygonization of curved shapes for the cross terms (polygons use their vertices).
     chunk : int, optional
         Polygon pairs per clipping call (default: ~4 M edge pairs per call).
+    overlap_tol : float
+        Largest accepted total pair overlap, as a fraction of the particle area ``N A``;
+        overlapping particles would be counted twice (S2(0) = Σ|K_i|/L² > φ).
+
+    Raises
+    ------
+    InvalidParameter
+        ``pack`` when the particles overlap by more than ``overlap_tol``; ``r`` for
+        distances outside ``[0, box/2]``.
 
     Returns
     -------
@@ -124,10 +134,21 @@ def exact_s2(pack, r, n_angles: int = 512, n_vertices: int = 64, chunk: int | No
     i, j, dx, dy, w = pair_list(pack.x, pack.y, box, reach + float(r.max()))
     dist = np.hypot(dx, dy)
     alpha = np.arctan2(dy, dx)
-    # every (pair, r) combination, then the grid angles of its arc
+    # r = 0: the pair overlaps themselves, which must vanish
+    close = np.nonzero(dist < reach)[0]
+    zero = np.zeros(len(close))
+    overlap = convex_overlap(np, transform(np, poly, zero, zero, pack.angle[i[close]]),
+                             transform(np, poly, dx[close], dy[close], pack.angle[j[close]]))[0]
+    total = float((w[close] * overlap).sum()) / 2.0
+    if total > overlap_tol * N * shape.area:
+        raise InvalidParameter(
+            "pack", repr(pack), f"particles overlap (total area {total:.4g}); exact_s2 "
+            "holds for non-overlapping particles only")
+    # every (pair, r > 0) combination, then the grid angles of its arc
     P_, K_ = len(i), len(r)
-    comb_p = np.repeat(np.arange(P_), K_)
-    comb_r = np.tile(np.arange(K_), P_)
+    positive = np.nonzero(r > 0)[0]
+    comb_p = np.repeat(np.arange(P_), len(positive))
+    comb_r = np.tile(positive, P_)
     row, k = _arc_points(dist[comb_p], alpha[comb_p], r[comb_r], reach, n_angles)
     pair_of, r_of = comb_p[row], comb_r[row]
     psi = 2.0 * np.pi * (k + 0.5) / n_angles
@@ -152,7 +173,9 @@ def exact_s2(pack, r, n_angles: int = 512, n_vertices: int = 64, chunk: int | No
         Qj = transform(np, poly, dx[p] - rr * np.cos(ps), dy[p] - rr * np.sin(ps), pack.angle[j[p]])
         area = convex_overlap(np, Pi, Qj)[0]
         cross += np.bincount(r_of[s : s + chunk], weights=w[p] * area, minlength=K_)
-    return (self_term + cross / n_angles) / box**2
+    cross = cross / n_angles
+    cross[r == 0] = 2.0 * total
+    return (self_term + cross) / box**2
 
 
 def polygonization_effect(pack, r, n_vertices=(32, 64), n_angles: int = 256):

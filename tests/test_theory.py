@@ -188,7 +188,7 @@ def test_pair_list_periodic_images():
 def test_exact_s2_cross_term_matches_shapely():
     # two pentagons across the periodic seam; the cross term on the same angle grid
     box, M = 30.0, 64
-    pack = pl.Packing(PENT, [1.0, 27.5], [5.0, 7.0], [0.2, 1.1], box)
+    pack = pl.Packing(PENT, [1.0, 25.5], [5.0, 6.0], [0.2, 1.1], box)
     r = np.array([0.0, 1.0, 3.5, 6.0, 9.0])
     exact = th.exact_s2(pack, r, n_angles=M)
     polys = [shapely.Polygon(p) for p in PENT.world_polygons(pack.x, pack.y, pack.angle)]
@@ -207,3 +207,13 @@ def test_exact_s2_cross_term_matches_shapely():
                             ref[k] += polys[a].intersection(q).area
     ref = (ref / M + 2 * th.covariogram(PENT, r)) / box**2
     assert np.abs(exact - ref).max() < 1e-12
+
+
+def test_exact_s2_refuses_overlapping_particles():
+    pack = pl.Packing(PENT, [10.0, 12.0], [10.0, 10.5], [0.0, 0.3], 30.0)
+    with pytest.raises(pl.InvalidParameter) as err:
+        th.exact_s2(pack, [0.0, 1.0])
+    assert err.value.name == "pack"
+    with pytest.raises(pl.InvalidParameter) as err:
+        th.exact_s2(pl.Packing(PENT, [10.0], [10.0], [0.0], 30.0), [16.0])
+    assert err.value.name == "r"
