@@ -432,6 +432,14 @@ def s2(
     bilinear interpolation (:func:`ring_average`); what remains is the raster's lattice-count
     noise, of zero mean. ``r = 0`` gives ``C(0)``, the raster's phase fraction, exactly.
     The matrix phase uses the complementary raster (``S2_mm = 1 - 2φ + S2``).
+
+    Measured against the exact clipped S2 (:func:`pipeline.theory.exact_s2`) of
+    non-overlapping pentagons, triangles and κ = 2 ellipses (box 100, φ = 0.4, r <= 3 d_eq,
+    32 px per d_eq): one raster, mean |error| 2e-5 to 1.8e-4 and max <= 2.2e-4, set by the
+    raster's own fraction error at r = 0 (lattice-count noise: about 2.6 pixels per particle
+    at 32 px per d_eq, so ~2.6·sqrt(N)/n²); the
+    mean of 16 to 32 rasters at random sub-pixel offsets, mean |error| 5e-6 to 3e-5 (the
+    estimator's bias bound). Cost at box 100, N = 254, 101 distances: 0.06 s on 2 CPU cores.
     """
     pack = _check_pack(pack)
     _check_choice("method", method, S2_METHODS)
