@@ -1,0 +1,267 @@
+"""Impenetrable DEM: no overlap by an independent exact check, kernels vs shapely, errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+import pipeline as pl
+from pipeline.errors import InvalidParameter, PackingError
+from pipeline.geometry import convex_overlap, transform
+from pipeline.options import ImpenetrableOptions
+from pipeline.packing import max_fraction
+from pipeline.packing.contacts import (
+    best_axis,
+    neighbor_pairs,
+    normal_angles,
+    polygons_separated,
+    slab_overlap,
+    superellipses_separated,
+    windowed_overlap,
+)
+from pipeline.packing.dem import _exact_overlaps, contact_model, containment_scale
+from pipeline.packing.sampled import sampled_overlap
+
+PENT = pl.RegularPolygon(sides=5, d_eq=5.0)
+SQUARE = pl.RegularPolygon(sides=4, d_eq=5.0)
+SE = pl.SuperEllipse(kappa=1.5, m=1.5, d_eq=5.0)
+
+
+def max_pair_overlap(shape, x, y, a, box, n=1024):
+    """Largest overlap area over all pairs (periodic images included), by shapely.
+
+    Polygons use their exact vertices; curved shapes their *circumscribed* n-gon, which
+    contains the true shape, so the value bounds the true overlap from above.
+    """
+    mode = "area" if isinstance(shape, pl.RegularPolygon) else "circumscribed"
+    P = shape.world_polygons(np.zeros_like(x), np.zeros_like(y), a, n=n, mode=mode)
+    R = 2.0 * shape.circumradius
+    worst = 0.0
+    for i in range(len(x)):
+        dx = x - x[i]
+        dy = y - y[i]
+        dx -= box * np.round(dx / box)
+        dy -= box * np.round(dy / box)
+        near = np.nonzero((np.hypot(dx, dy) < R) & (np.arange(len(x)) > i))[0]
+        if near.size == 0:
+            continue
+        pi = shapely.Polygon(P[i])
+        pj = shapely.polygons(P[near] + np.stack([dx[near], dy[near]], -1)[:, None, :])
+        worst = max(worst, float(shapely.area(shapely.intersection(pi, pj)).max()))
+    return worst
+
+
+CASES = [
+    (PENT, 0.5), (SE, 0.5), (SQUARE, 0.6), (pl.Disk(d_eq=5.0), 0.5),
+    (pl.RegularPolygon(3), 0.5), (pl.SuperEllipse(3.0, 1.0), 0.5), (pl.SuperEllipse(1.0, 8.0), 0.5),
+]
+
+
+@pytest.mark.parametrize("shape, phi", CASES, ids=lambda v: getattr(v, "label", str(v)))
+def test_no_overlap_by_independent_exact_check(shape, phi):
+    box = 35.0
+    p = pl.pack(shape, phi, box=box, packing="impenetrable", seed=1, backend="numpy")
+    assert p.n_particles == round(phi * box**2 / shape.area)
+    assert p.phi == pytest.approx(p.n_particles * shape.area / box**2)
+    assert p.info["max_residual_overlap"] == 0.0
+    assert max_pair_overlap(shape, p.x, p.y, p.angle, box) <= 1e-6 * shape.area
+
+
+@pytest.mark.parametrize("shape", [PENT, SE])
+def test_dense_small_pack_reaches_phi_0_8(shape):
+    box = 40.0
+    p = pl.pack(shape, 0.8, box=box, packing="impenetrable", seed=2, backend="numpy")
+    assert max_pair_overlap(shape, p.x, p.y, p.angle, box) <= 1e-6 * shape.area
+    assert p.info["min_gap"] > 0.0
+
+
+def test_sampled_overlap_method_packs_without_overlap():
+    box = 30.0
+    p = pl.pack(PENT, 0.5, box=box, packing="impenetrable", seed=3, overlap="sampled",
+                sample_points=4096, backend="numpy")
+    assert p.info["method"] == "dem-sampled"
+    assert max_pair_overlap(PENT, p.x, p.y, p.angle, box) <= 1e-6 * PENT.area
+
+
+def test_same_seed_same_poses():
+    kw = dict(box=30.0, packing="impenetrable", backend="numpy")
+    a = pl.pack(SE, 0.6, seed=5, **kw)
+    b = pl.pack(SE, 0.6, seed=5, **kw)
+    c = pl.pack(SE, 0.6, seed=6, **kw)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.angle, b.angle)
+    assert a.info["steps"] == b.info["steps"]
+    assert not np.array_equal(a.x, c.x)
+
+
+def test_impossible_and_unreachable_requests():
+    with pytest.raises(InvalidParameter) as e:
+        pl.pack(PENT, 0.95, box=40.0, packing="impenetrable", seed=1)
+    assert e.value.name == "phi" and "densest" in str(e.value)
+    with pytest.raises(InvalidParameter):
+        pl.pack(pl.Disk(d_eq=5.0), 0.91, box=40.0, packing="impenetrable")
+    with pytest.raises(InvalidParameter) as e:
+        pl.pack(PENT, 0.5, box=40.0, packing="impenetrable", overlap="magic")
+    assert e.value.name == "overlap"
+    with pytest.raises(InvalidParameter) as e:
+        pl.pack(PENT, 0.5, box=40.0, packing="impenetrable", stiffness=3.0)
+    assert e.value.name == "stiffness"
+    with pytest.raises(PackingError, match="max_steps"):
+        pl.pack(PENT, 0.8, box=40.0, packing="impenetrable", seed=1, max_steps=20)
+
+
+def test_max_fraction_table():
+    assert max_fraction(SQUARE) == 1.0
+    assert max_fraction(PENT) == pytest.approx((5 - math.sqrt(5)) / 3)
+    assert max_fraction(pl.Disk(d_eq=5.0)) == pytest.approx(math.pi / math.sqrt(12))
+    assert max_fraction(pl.RegularPolygon(8)) == pytest.approx(0.9062, abs=2e-4)
+    assert max_fraction(pl.SuperEllipse(1.0, 0.5)) == pytest.approx(1.0, abs=1e-6)
+    assert 0.9069 < max_fraction(SE) < 1.0
+
+
+# --- kernels --------------------------------------------------------------------------------
+def _random_pairs(rng, shape, B, reach):
+    ai, aj = rng.uniform(0, 2 * np.pi, B), rng.uniform(0, 2 * np.pi, B)
+    r = rng.uniform(0, reach, B)
+    r[: B // 3] = rng.uniform(1.9, 2.05, B // 3) * shape.inradius       # shallow contacts
+    t = rng.uniform(0, 2 * np.pi, B)
+    return ai, aj, r * np.cos(t), r * np.sin(t)
+
+
+@pytest.mark.parametrize("shape", [PENT, pl.RegularPolygon(3), SE, pl.SuperEllipse(1.0, 50.0),
+                                   pl.SuperEllipse(5.0, 1.0)])
+def test_overlap_kernels_match_shapely_and_geometry(shape):
+    rng = np.random.default_rng(0)
+    model = contact_model(shape, ImpenetrableOptions())
+    poly = model.poly
+    ai, aj, dx, dy = _random_pairs(rng, shape, 600, 2 * model.radius)
+    A, cx, cy = _exact_overlaps(np, shape, model, ai, aj, dx, dy)
+    P = transform(np, poly, np.zeros_like(dx), np.zeros_like(dx), ai)
+    Q = transform(np, poly, dx, dy, aj)
+    inter = shapely.intersection(shapely.polygons(P), shapely.polygons(Q))
+    ref = shapely.area(inter)
+    assert np.abs(A - ref).max() < 1e-9
+    big = ref > 1e-6
+    c = shapely.centroid(inter[big])
+    assert np.abs(cx[big] - shapely.get_x(c)).max() < 1e-7
+    assert np.abs(cy[big] - shapely.get_y(c)).max() < 1e-7
+    A2, _, _ = convex_overlap(np, P, Q)                         # the lead's kernel agrees
+    assert np.abs(A - A2).max() < 1e-9
+    A3, _, _ = slab_overlap(np, poly, ai, aj, dx, dy, len(poly))  # full window, centre line
+    assert np.abs(A - A3).max() < 1e-9
+
+
+def test_windowed_overlap_reports_windows_that_do_not_fit():
+    rng = np.random.default_rng(1)
+    model = contact_model(SE, ImpenetrableOptions())
+    ai, aj, dx, dy = _random_pairs(rng, SE, 300, 2 * model.radius)
+    axis = best_axis(np, SE, model.sigma, ai, aj, dx, dy)
+    alpha = normal_angles(model.poly)
+    full, _, _, ok_full = windowed_overlap(np, model.poly, alpha, ai, aj, dx, dy, axis, 64)
+    small, _, _, ok = windowed_overlap(np, model.poly, alpha, ai, aj, dx, dy, axis, 4)
+    assert ok_full.all() and not ok.all()
+    assert np.abs(small[ok] - full[ok]).max() < 1e-10
+
+
+def test_neighbor_pairs_match_brute_force():
+    rng = np.random.default_rng(2)
+    box, N, cut = 50.0, 300, 6.0
+    x, y = rng.uniform(0, box, N), rng.uniform(0, box, N)
+    i, j, dx, dy = neighbor_pairs(np, x, y, box, cut)
+    got = {(min(a, b), max(a, b)) for a, b in zip(i.tolist(), j.tolist(), strict=True)}
+    assert len(got) == len(i)                                    # each pair once
+    DX = x[None, :] - x[:, None]
+    DY = y[None, :] - y[:, None]
+    DX -= box * np.round(DX / box)
+    DY -= box * np.round(DY / box)
+    ii, jj = np.nonzero((np.hypot(DX, DY) < cut) & np.triu(np.ones((N, N), bool), 1))
+    assert got == set(zip(ii.tolist(), jj.tolist(), strict=True))
+    assert np.allclose(np.hypot(dx, dy), np.hypot(DX[i, j], DY[i, j]))
+
+
+def test_separation_tests_are_conservative():
+    rng = np.random.default_rng(3)
+    for shape in (SE, pl.SuperEllipse(1.0, 8.0), pl.Disk(d_eq=5.0)):
+        ai, aj, dx, dy = _random_pairs(rng, shape, 400, 2.2 * shape.circumradius)
+        sep, gap = superellipses_separated(np, shape, ai, aj, dx, dy)
+        inner = shape.polygon(1024, "inscribed")
+        outer = shape.polygon(1024, "circumscribed")
+        z = np.zeros_like(dx)
+        Pi = shapely.polygons(transform(np, inner, z, z, ai))
+        Qi = shapely.polygons(transform(np, inner, dx, dy, aj))
+        Po = shapely.polygons(transform(np, outer, z, z, ai))
+        Qo = shapely.polygons(transform(np, outer, dx, dy, aj))
+        overlapping = shapely.area(shapely.intersection(Pi, Qi)) > 0
+        apart = shapely.distance(Po, Qo) > 1e-6
+        assert not (sep & overlapping).any()        # never certifies an overlapping pair
+        assert sep[apart].all()                     # finds every clear separation
+    ai, aj, dx, dy = _random_pairs(rng, PENT, 800, 2.2 * PENT.circumradius)
+    sep, _ = polygons_separated(np, PENT.polygon(), ai, aj, dx, dy)
+    z = np.zeros_like(dx)
+    inter = shapely.area(shapely.intersection(
+        shapely.polygons(transform(np, PENT.polygon(), z, z, ai)),
+        shapely.polygons(transform(np, PENT.polygon(), dx, dy, aj))))
+    assert np.array_equal(sep, inter <= 1e-12)
+
+
+def test_contact_polygon_contains_the_true_curve():
+    for shape in (SE, pl.SuperEllipse(1.0, 50.0), pl.SuperEllipse(5.0, 1.0)):
+        poly = shape.polygon(64, "area")
+        s = containment_scale(shape, poly)
+        assert 1.0 < s < 1.01
+        ring = shape.polygon(8192, "inscribed")
+        assert shapely.Polygon(poly * s * (1 + 1e-9)).contains(shapely.MultiPoint(ring))
+
+
+def test_sampled_overlap_converges_to_exact():
+    rng = np.random.default_rng(4)
+    ai, aj, dx, dy = _random_pairs(rng, PENT, 60, 2 * PENT.circumradius)
+    A, cx, cy = sampled_overlap(np, PENT, 1.0, ai, aj, dx, dy, 250_000)
+    P = transform(np, PENT.polygon(), np.zeros_like(dx), np.zeros_like(dx), ai)
+    Q = transform(np, PENT.polygon(), dx, dy, aj)
+    ref, rcx, _ = convex_overlap(np, P, Q)
+    assert np.abs(A - ref).max() < 2e-3 * PENT.area
+    big = ref > 0.5
+    assert np.abs(cx[big] - rcx[big]).max() < 2e-2
+
+
+def test_polygonization_overlap_area_error():
+    """The 64-gon's overlap areas against the true super-ellipse (fine 4096-gon)."""
+    rng = np.random.default_rng(5)
+    ai, aj, dx, dy = _random_pairs(rng, SE, 400, 2 * SE.circumradius)
+    z = np.zeros_like(dx)
+    errs = []
+    for n in (64, 4096):
+        poly = SE.polygon(n, "area")
+        P = shapely.polygons(transform(np, poly, z, z, ai))
+        Q = shapely.polygons(transform(np, poly, dx, dy, aj))
+        errs.append(shapely.area(shapely.intersection(P, Q)))
+    coarse, fine = errs
+    keep = fine > 0.05
+    rel = np.abs(coarse[keep] - fine[keep]) / fine[keep]
+    assert np.median(rel) < 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shape", [PENT, SE])
+def test_fig4_phi_0_8_n_407(shape):
+    p = pl.pack(shape, 0.8, box=100.0, packing="impenetrable", seed=2022, backend="numpy")
+    assert p.n_particles == 407
+    assert max_pair_overlap(shape, p.x, p.y, p.angle, 100.0) <= 1e-6 * shape.area
+    assert p.info["seconds"] < 30.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("phi", [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8])
+def test_fig7_superellipse_m2(phi):
+    shape = pl.SuperEllipse(1.0, 2.0)
+    p = pl.pack(shape, phi, box=100.0, packing="impenetrable", seed=7, backend="numpy")
+    assert max_pair_overlap(shape, p.x, p.y, p.angle, 100.0) <= 1e-6 * shape.area
+
+
+@pytest.mark.slow
+def test_fig10_squares_phi_0_7():
+    p = pl.pack(SQUARE, 0.7, box=100.0, packing="impenetrable", seed=10, backend="numpy")
+    assert max_pair_overlap(SQUARE, p.x, p.y, p.angle, 100.0) <= 1e-6 * SQUARE.area
