@@ -22,9 +22,12 @@ per d_eq.
 
 Orientations: ``n_orientations`` angles ``ψ_k = 2π (k + 1/2) / M`` (M even, so the set is
 closed under ψ → ψ + π, which the B placement needs). The ψ-average of a fixed configuration
-changes on the angular scale ``d_eq / max(r1, r2)``; 64 angles (0.1 rad apart) resolve it up to
-``r ≈ 2 d_eq`` and average the directional fluctuation beyond. Cost per (r1, ψ): one
-re-rasterization and two FFTs of the ``n x n`` grid.
+changes on the angular scale ``d_eq / max(r1, r2)``; measured on non-overlapping pentagons
+(box 100, φ 0.4) against 512 orientations, the largest difference over r2 <= 2 d_eq and
+θ in {10, 60, 120} was 1.3e-3 with 16 orientations, 2.1e-4 with 32, 4.5e-5 with 64 and 1e-5
+with 128, for r1 up to 4 d_eq: 64 is the default. Cost per (r1, ψ): one re-rasterization and
+two FFTs of the ``n x n`` grid (32 x 32 x 16 at box 100, 640², 64 orientations: 35 s on
+2 CPU cores).
 """
 
 from __future__ import annotations
