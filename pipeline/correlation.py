@@ -484,6 +484,7 @@ def s3(
     phase: str = "particle",
     n_orientations: int = 64,
     batch: int = 8,
+    n_offsets: int = 4,
 ):
     """Three-point function ``S3(r1, r2, θ) = <I(x) I(x + r1 e_ψ) I(x + r2 e_{ψ+θ})>``.
 
@@ -505,16 +506,19 @@ def s3(
     n_triangles : int
         Random triangles (``triangles``), shared by all (r1, r2, θ).
     seed : optional
-        Randomness of ``triangles``.
+        Randomness of ``triangles`` and of the sub-pixel offsets of ``fft`` with errors.
     backend : {"auto", "numpy", "cupy"}
     return_error : bool
-        ``triangles``: also return binomial standard errors. ``fft``: errors are NaN (the
-        deterministic estimate has no sampling error; use ``triangles`` for one).
+        Also return standard errors. ``triangles``: binomial. ``fft``: as for :func:`s2`,
+        the mean over ``n_offsets`` rasters at random sub-pixel offsets and its standard
+        error (``n_offsets`` times the cost).
     phase : {"particle", "matrix"}
     n_orientations : int
         ``fft``: triangle orientations ψ averaged (even; default 64, see ``s3_fft``).
     batch : int
         ``fft``: orientations per FFT call.
+    n_offsets : int
+        ``fft`` with ``return_error``: rasters averaged.
 
     Returns
     -------
@@ -546,5 +550,14 @@ def s3(
     if n_orientations % 2:
         raise InvalidParameter("n_orientations", n_orientations, "must be even")
     batch = _check_count("batch", batch)
-    val = to_host(s3_fft(xp, pack, n, r1, r2, th, phase, n_orientations, batch))
-    return (val, np.full_like(val, np.nan)) if return_error else val
+    if not return_error:
+        return to_host(s3_fft(xp, pack, n, r1, r2, th, phase, n_orientations, batch))
+    n_offsets = _check_count("n_offsets", n_offsets)
+    if n_offsets < 2:
+        raise InvalidParameter("n_offsets", n_offsets, "must be >= 2 to estimate an error")
+    u = _rng(seed).uniform(0.0, pack.box / n, size=(n_offsets, 2))
+    runs = xp.stack([s3_fft(xp, pack, n, r1, r2, th, phase, n_orientations, batch, tuple(o))
+                     for o in u])
+    val = to_host(runs.mean(axis=0))
+    err = to_host(runs.std(axis=0, ddof=1) / math.sqrt(n_offsets))
+    return val, err

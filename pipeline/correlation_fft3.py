@@ -49,7 +49,8 @@ __all__ = ["s3_fft"]
 
 
 def s3_fft(xp, pack, n: int, r1: np.ndarray, r2: np.ndarray, theta_deg: np.ndarray,
-           phase: str = "particle", n_orientations: int = 64, batch: int = 8):
+           phase: str = "particle", n_orientations: int = 64, batch: int = 8,
+           offset=(0.0, 0.0)):
     """S3 on an ``n x n`` raster; returns an ``xp`` array (len r1, len r2, len theta).
 
     Parameters
@@ -67,10 +68,13 @@ def s3_fft(xp, pack, n: int, r1: np.ndarray, r2: np.ndarray, theta_deg: np.ndarr
         Even number of triangle orientations ψ.
     batch : int
         Orientations per stacked FFT.
+    offset : (float, float)
+        Sub-pixel translation of the configuration (box units) relative to the grid.
     """
     box = pack.box
     h = box / n
-    img = _phase_image(xp, pack, n, phase)
+    ox, oy = float(offset[0]), float(offset[1])
+    img = _phase_image(xp, pack, n, phase, ox, oy)
     F_img = xp.fft.rfft2(img)
     th = np.radians(theta_deg)
     nb, nt = r2.shape[0], th.shape[0]
@@ -91,8 +95,8 @@ def s3_fft(xp, pack, n: int, r1: np.ndarray, r2: np.ndarray, theta_deg: np.ndarr
         acc = xp.zeros(nb * nt, dtype=xp.float64)
         for k0 in range(0, n_orientations, batch):
             psi = psi_all[k0 : k0 + batch]
-            T = xp.stack([img * _phase_image(xp, pack, n, phase, -a * math.cos(p), -a * math.sin(p))
-                          for p in psi])
+            T = xp.stack([img * _phase_image(xp, pack, n, phase, ox - a * math.cos(p),
+                                             oy - a * math.sin(p)) for p in psi])
             U = cross_correlation(xp, T, F_img)                              # (B, n, n)
             c = cone_slope(xp, U)[:, None]                                   # (B, 1)
             # third vertex C relative to the lattice vertex, in pixels: (B, nb*nt)

@@ -198,6 +198,15 @@ def test_triangles_within_four_standard_errors_of_fft(pent50):
     assert np.abs((val - fft) / se).max() < 4.0
 
 
+def test_s3_fft_errors_from_subpixel_offsets(pent50):
+    args = ([0.0, 2.0], [0.0, 3.0], [0.0, 60.0])
+    val, se = pl.s3(pent50, *args, return_error=True, n_offsets=4, seed=3, n_orientations=16)
+    one = pl.s3(pent50, *args, n_orientations=16)
+    assert val.shape == se.shape == one.shape == (2, 2, 2)
+    assert np.all(se > 0) and np.all(se < 5e-4)
+    assert np.abs(val - one).max() < 6 * se.max()
+
+
 def test_s3_matrix_phase_inclusion_exclusion(pent50):
     # S3_mmm = 1 - 3φ + S2(r1) + S2(r2) + S2(|BC|) - S3 (exact for the continuum; on the
     # raster up to the interpolation and orientation sampling of each term)
