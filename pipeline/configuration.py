@@ -59,7 +59,9 @@ class Packing:
             raise InvalidParameter("box", self.box, "must be a finite number > 0")
         if box <= 2.0 * self.shape.circumradius:
             raise InvalidParameter(
-                "box", self.box, f"must exceed the particle diameter {2 * self.shape.circumradius:.4g}"
+                "box",
+                self.box,
+                f"must exceed the particle diameter {2 * self.shape.circumradius:.4g}",
             )
         arrays = {}
         for name in ("x", "y", "angle"):
@@ -99,4 +101,7 @@ class Packing:
         return self.n_particles * self.shape.area / self.box**2
 
     def __repr__(self) -> str:
-        return f"Packing({self.shape.label}, N={self.n_particles}, box={self.box:g}, phi={self.phi:.6f})"
+        return (
+            f"Packing({self.shape.label}, N={self.n_particles}, box={self.box:g}, "
+            f"phi={self.phi:.6f})"
+        )

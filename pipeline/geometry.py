@@ -70,8 +70,8 @@ def _clipped_edge_terms(xp, P, Q, second: bool = False):
     sx, sy : (B, n)  s + e components (for the centroid)
     """
     a = P
-    d = xp.roll(P, -1, axis=1) - P                                  # (B, n, 2)
-    nq, cq = _halfplanes(xp, Q)                                     # (B, m, 2), (B, m)
+    d = xp.roll(P, -1, axis=1) - P  # (B, n, 2)
+    nq, cq = _halfplanes(xp, Q)  # (B, m, 2), (B, m)
     # num[b, k, j] = c_j - n_j . a_k ; den[b, k, j] = n_j . d_k  (components written out:
     # a (B, n, m, 2) temporary would double the memory traffic of this hot loop)
     nx, ny = nq[:, None, :, 0], nq[:, None, :, 1]
@@ -164,9 +164,11 @@ def sat_overlap(xp, P, Q):
     n_p, c_p = _halfplanes(xp, P)
     n_q, c_q = _halfplanes(xp, Q)
     # P's outward normal j separates if every vertex of Q lies on its outer side
-    q_proj = (Q[:, None, :, 0] * n_p[:, :, None, 0]
-              + Q[:, None, :, 1] * n_p[:, :, None, 1]).min(axis=-1)          # (B, n)
-    p_proj = (P[:, None, :, 0] * n_q[:, :, None, 0]
-              + P[:, None, :, 1] * n_q[:, :, None, 1]).min(axis=-1)          # (B, m)
+    q_proj = (Q[:, None, :, 0] * n_p[:, :, None, 0] + Q[:, None, :, 1] * n_p[:, :, None, 1]).min(
+        axis=-1
+    )  # (B, n)
+    p_proj = (P[:, None, :, 0] * n_q[:, :, None, 0] + P[:, None, :, 1] * n_q[:, :, None, 1]).min(
+        axis=-1
+    )  # (B, m)
     sep = (q_proj >= c_p).any(axis=-1) | (p_proj >= c_q).any(axis=-1)
     return ~sep

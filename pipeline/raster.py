@@ -62,11 +62,11 @@ def _row_chords(xp, shape: Shape, x, y, angle, box: float, n_rows: int, dtype):
     h = box / n_rows
     R = shape.circumradius
     K = int(math.ceil(2.0 * R / h)) + 2
-    ys = _as_xp(xp, y) / h                                  # float64
-    j0 = xp.ceil(ys - R / h - 0.5)                           # first reachable row
-    base = (j0 - ys).astype(dtype)                           # in [-R/h - 1.5, -R/h - 0.5]
+    ys = _as_xp(xp, y) / h  # float64
+    j0 = xp.ceil(ys - R / h - 0.5)  # first reachable row
+    base = (j0 - ys).astype(dtype)  # in [-R/h - 1.5, -R/h - 0.5]
     k = xp.arange(K, dtype=dtype)
-    dy = (base[:, None] + k[None, :] + 0.5) * h   # Python float: keeps the working dtype
+    dy = (base[:, None] + k[None, :] + 0.5) * h  # Python float: keeps the working dtype
     ang = _as_xp(xp, angle, dtype)[:, None]
     lo, hi = shape.chord(xp, dy, ang)
     rows = (j0.astype(xp.int64)[:, None] + xp.arange(K, dtype=xp.int64)[None, :]) % n_rows
@@ -107,15 +107,15 @@ def coverage(xp, shape: Shape, x, y, angle, box: float, n: int, dtype=np.float64
     K = int(math.ceil(2.0 * shape.circumradius / h)) + 2
     if chunk is None:
         chunk = max(1, 4_000_000 // K)
-    width = n + 1                     # one spare column takes the "-1 after the last pixel"
+    width = n + 1  # one spare column takes the "-1 after the last pixel"
     diff = xp.zeros(n * width, dtype=xp.int64)
     for start in range(0, N, chunk):
         sl = slice(start, start + chunk)
         rows, lo, hi = _row_chords(xp, shape, x[sl], y[sl], angle[sl], box, n, dtype)
-        xs = _as_xp(xp, x[sl]) / h                           # float64
+        xs = _as_xp(xp, x[sl]) / h  # float64
         xi = xp.floor(xs)
         fx = (xs - xi).astype(dtype)[:, None]
-        first = xp.ceil(fx + lo / h - 0.5).astype(xp.int64)   # relative to xi
+        first = xp.ceil(fx + lo / h - 0.5).astype(xp.int64)  # relative to xi
         last = xp.floor(fx + hi / h - 0.5).astype(xp.int64)
         length = xp.clip(last - first + 1, 0, n)
         keep = length > 0
@@ -124,7 +124,7 @@ def coverage(xp, shape: Shape, x, y, angle, box: float, n: int, dtype=np.float64
         r = rows[keep] * width
         end = a + L
         wrap = end > n
-        plus = xp.concatenate([r + a, r[wrap]])                       # +1 at a (and at 0)
+        plus = xp.concatenate([r + a, r[wrap]])  # +1 at a (and at 0)
         minus = xp.concatenate([r + xp.minimum(end, n), r[wrap] + (end[wrap] - n)])
         size = n * width
         diff += xp.bincount(plus, minlength=size)[:size]
@@ -149,7 +149,9 @@ def coverage_bruteforce(xp, shape: Shape, x, y, angle, box: float, n: int):
     K = int(math.ceil(2.0 * R / h)) + 2
     cov = xp.zeros((n, n), dtype=xp.int32)
     k = xp.arange(K)
-    for xc, yc, a in zip(np.asarray(x, float), np.asarray(y, float), np.asarray(angle, float)):
+    for xc, yc, a in zip(
+        np.asarray(x, float), np.asarray(y, float), np.asarray(angle, float), strict=True
+    ):
         i0 = math.ceil(xc / h - R / h - 0.5)
         j0 = math.ceil(yc / h - R / h - 0.5)
         ii = i0 + k
@@ -267,15 +269,16 @@ def points_inside(xp, shape: Shape, x, y, angle, box: float, px, py, chunk: int 
     for s in range(0, px.shape[0], chunk):
         qx = xp.mod(px[s : s + chunk], box)
         qy = xp.mod(py[s : s + chunk], box)
-        c = (xp.minimum((qy // cs).astype(xp.int64), nc - 1) * nc
-             + xp.minimum((qx // cs).astype(xp.int64), nc - 1))
+        c = xp.minimum((qy // cs).astype(xp.int64), nc - 1) * nc + xp.minimum(
+            (qx // cs).astype(xp.int64), nc - 1
+        )
         cnt = counts[c]
         idx = offsets[c][:, None] + slots[None, :]
         valid = slots[None, :] < cnt[:, None]
         cand = pid[xp.where(valid, idx, 0)]
         dx = qx[:, None] - X[cand]
         dy = qy[:, None] - Y[cand]
-        dx -= box * xp.round(dx / box)        # minimum image: particles are smaller than box/2
+        dx -= box * xp.round(dx / box)  # minimum image: particles are smaller than box/2
         dy -= box * xp.round(dy / box)
         hit = shape.contains(xp, dx, dy, A[cand]) & valid
         out[s : s + chunk] = hit.any(axis=1)

@@ -66,7 +66,7 @@ class Shape:
 
     @property
     def specific_perimeter(self) -> float:
-        """Perimeter over area (1/length); for a Boolean model S2'(0) = -phi_m s/pi ..."""
+        """Perimeter over area of one particle (1/length)."""
         return self.perimeter / self.area
 
     @property
@@ -278,7 +278,9 @@ class SuperEllipse(Shape):
         super().__post_init__()
         k = _check_positive("kappa", self.kappa)
         if k < 1.0:
-            raise InvalidParameter("kappa", self.kappa, "must be >= 1 (a = kappa b is the long axis)")
+            raise InvalidParameter(
+                "kappa", self.kappa, "must be >= 1 (a = kappa b is the long axis)"
+            )
         m = _check_positive("m", self.m)
         if m < 0.5:
             raise InvalidParameter("m", self.m, "must be >= 0.5 (smaller m is not convex)")
@@ -314,7 +316,7 @@ class SuperEllipse(Shape):
     def _support_extremes(self):
         # h is smooth in the normal angle, so a dense scan is accurate to ~R 1e-10; the quarter
         # suffices by the symmetry of the super-ellipse.
-        if self.m == 0.5:   # rhombus: h = max(a|n1|, b|n2|) has its minimum at a kink
+        if self.m == 0.5:  # rhombus: h = max(a|n1|, b|n2|) has its minimum at a kink
             return self.a * self.b / math.hypot(self.a, self.b), self.a
         psi = np.linspace(0.0, np.pi / 2, 200001)
         h = self.support_local(np, np.cos(psi), np.sin(psi))
@@ -438,8 +440,8 @@ class SuperEllipse(Shape):
         u0, v0 = s * dy, c * dy
         ends = []
         for sign in (-1.0, 1.0):
-            t_in = x_in                       # inside
-            t_out = x_in + sign * 2.0 * R     # outside
+            t_in = x_in  # inside
+            t_out = x_in + sign * 2.0 * R  # outside
             for _ in range(iterations):
                 mid = 0.5 * (t_in + t_out)
                 ok = self.contains_local(xp, u0 + c * mid, v0 - s * mid)

@@ -9,14 +9,15 @@ from pipeline.geometry import convex_overlap, polygon_area, sat_overlap, transfo
 
 
 @pytest.mark.parametrize(
-    "shape", [pl.RegularPolygon(sides=3), pl.RegularPolygon(sides=4), pl.SuperEllipse(kappa=2, m=1.5)],
+    "shape",
+    [pl.RegularPolygon(sides=3), pl.RegularPolygon(sides=4), pl.SuperEllipse(kappa=2, m=1.5)],
     ids=lambda s: s.label,
 )
 def test_overlap_area_centroid_and_sat_match_shapely(shape):
     rng = np.random.default_rng(3)
     B = 400
     loc = shape.polygon(32)
-    x1, y1 = rng.uniform(0, 1, B) + 1e4, rng.uniform(0, 1, B) + 1e4   # far from the origin
+    x1, y1 = rng.uniform(0, 1, B) + 1e4, rng.uniform(0, 1, B) + 1e4  # far from the origin
     d = rng.uniform(0, 2.2 * shape.circumradius, B)
     t = rng.uniform(0, 2 * np.pi, B)
     P = transform(np, loc, x1, y1, rng.uniform(0, 2 * np.pi, B))
@@ -39,7 +40,9 @@ def test_shared_edges_count_once():
     loc = shape.polygon()
     z = np.zeros(3)
     P = transform(np, loc, z + 3.0, z + 4.0, z + 0.3)
-    Q = transform(np, loc, np.array([3.0, 3.0 + 1e-3, 3.0]), np.array([4.0, 4.0, 4.0 + 2.0]), z + 0.3)
+    Q = transform(
+        np, loc, np.array([3.0, 3.0 + 1e-3, 3.0]), np.array([4.0, 4.0, 4.0 + 2.0]), z + 0.3
+    )
     area, cx, cy = convex_overlap(np, P, Q)
     for b in range(3):
         inter = shapely.Polygon(P[b]).intersection(shapely.Polygon(Q[b]))
@@ -55,7 +58,9 @@ def test_shared_edges_count_once():
 def test_identical_and_disjoint_and_touching():
     sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)[None]
     a, cx, cy = convex_overlap(np, sq, sq)
-    assert a[0] == pytest.approx(1.0) and cx[0] == pytest.approx(0.5) and cy[0] == pytest.approx(0.5)
+    assert (
+        a[0] == pytest.approx(1.0) and cx[0] == pytest.approx(0.5) and cy[0] == pytest.approx(0.5)
+    )
     far = sq + 5
     a, cx, _ = convex_overlap(np, sq, far)
     assert a[0] == 0 and np.isnan(cx[0])

@@ -13,8 +13,12 @@ from pipeline.geometry import convex_overlap, sat_overlap, transform
 
 pytestmark = pytest.mark.gpu
 
-SHAPES = [pl.RegularPolygon(sides=5), pl.SuperEllipse(kappa=1.5, m=1.5), pl.Disk(),
-          pl.SuperEllipse(kappa=2.0, m=50.0)]
+SHAPES = [
+    pl.RegularPolygon(sides=5),
+    pl.SuperEllipse(kappa=1.5, m=1.5),
+    pl.Disk(),
+    pl.SuperEllipse(kappa=2.0, m=50.0),
+]
 
 
 def _poses(n, box, seed=0):
@@ -61,4 +65,6 @@ def test_convex_overlap_agrees(cp):
     a_cp, x_cp, _ = convex_overlap(cp, cp.asarray(P), cp.asarray(Q))
     assert np.allclose(a_np, to_host(a_cp), atol=1e-12)
     assert np.allclose(x_np, to_host(x_cp), atol=1e-10, equal_nan=True)
-    assert np.array_equal(sat_overlap(np, P, Q), to_host(sat_overlap(cp, cp.asarray(P), cp.asarray(Q))))
+    assert np.array_equal(
+        sat_overlap(np, P, Q), to_host(sat_overlap(cp, cp.asarray(P), cp.asarray(Q)))
+    )

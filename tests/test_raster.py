@@ -64,7 +64,7 @@ def test_single_particle_area_and_pixel_count():
     assert f == pytest.approx(shape.area / box**2, rel=3e-5)
     sq = pl.RegularPolygon(sides=4)
     f = raster.row_fraction(np, sq, [3.3], [7.1], [0.4], box, n_rows=8000)
-    assert f == pytest.approx(sq.area / box**2, rel=1e-6)   # piecewise linear: O(h^2) at vertices
+    assert f == pytest.approx(sq.area / box**2, rel=1e-6)  # piecewise linear: O(h^2) at vertices
     n = 800
     cov = raster.coverage(np, shape, [3.3], [7.1], [0.4], box, n)
     # lattice-point count of a convex set: error O(perimeter * h)

@@ -31,12 +31,18 @@ SHAPES = [
 
 def test_paper_table6_roundness_to_six_digits():
     # Paper Table 6: roundness of regular polygons and the kappa of the equal-roundness ellipse
-    table = {3: (0.777560, 3.417562), 4: (0.886227, 2.283670),
-             5: (0.929950, 1.883470), 6: (0.952313, 1.675994)}
+    table = {
+        3: (0.777560, 3.417562),
+        4: (0.886227, 2.283670),
+        5: (0.929950, 1.883470),
+        6: (0.952313, 1.675994),
+    }
     for n, (roundness, kappa) in table.items():
         r = pl.RegularPolygon(sides=n).roundness
         assert round(r, 6) == roundness
-        k = brentq(lambda k: pl.SuperEllipse(kappa=k, m=1.0).roundness - r, 1.0, 10.0, xtol=1e-13)
+        k = brentq(
+            lambda k, r=r: pl.SuperEllipse(kappa=k, m=1.0).roundness - r, 1.0, 10.0, xtol=1e-13
+        )
         assert round(k, 6) == kappa
     assert pl.Disk().roundness == pytest.approx(1.0, abs=1e-15)
 
@@ -87,7 +93,9 @@ def test_inside_test_matches_polygon_bounds(shape):
     inside = shape.contains_local(np, u, v)
     pts = shapely.points(u, v)
     inner = shapely.Polygon(shape.polygon(512, "inscribed"))
-    outer = shapely.Polygon(shape.polygon(512, "circumscribed")) if shape.family != "polygon" else inner
+    outer = (
+        shapely.Polygon(shape.polygon(512, "circumscribed")) if shape.family != "polygon" else inner
+    )
     assert inside[shapely.contains(inner, pts)].all()
     assert not inside[~shapely.intersects(outer, pts)].any()
     assert inside.mean() == pytest.approx(shape.area / (2.1 * R) ** 2, abs=0.01)
@@ -110,7 +118,7 @@ def test_superellipse_no_overflow_float32_and_large_m():
 @pytest.mark.parametrize("shape", SHAPES, ids=lambda s: s.label)
 def test_radii_and_support(shape):
     ring = shape.polygon(20_000, "inscribed")
-    if len(ring) < 100:   # polygons and the rhombus: sample the edges, not just the vertices
+    if len(ring) < 100:  # polygons and the rhombus: sample the edges, not just the vertices
         t = np.linspace(0, 1, 2000, endpoint=False)[:, None, None]
         ring = (ring + t * (np.roll(ring, -1, axis=0) - ring)).reshape(-1, 2)
     d = np.hypot(ring[:, 0], ring[:, 1])
@@ -121,11 +129,15 @@ def test_radii_and_support(shape):
     # support function equals the max projection of the (fine) boundary
     psi = np.linspace(0, 2 * np.pi, 37)
     h = shape.support_local(np, np.cos(psi), np.sin(psi))
-    proj = (ring[None, :, 0] * np.cos(psi)[:, None] + ring[None, :, 1] * np.sin(psi)[:, None]).max(1)
+    proj = (ring[None, :, 0] * np.cos(psi)[:, None] + ring[None, :, 1] * np.sin(psi)[:, None]).max(
+        1
+    )
     assert np.allclose(h, proj, rtol=1e-6, atol=0)
 
 
-@pytest.mark.parametrize("shape", [s for s in SHAPES if s.family != "polygon"], ids=lambda s: s.label)
+@pytest.mark.parametrize(
+    "shape", [s for s in SHAPES if s.family != "polygon"], ids=lambda s: s.label
+)
 def test_polygonization_error_bound(shape):
     for mode in ("area", "inscribed", "circumscribed"):
         poly = shape.polygon(64, mode)
