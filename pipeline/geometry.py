@@ -106,7 +106,7 @@ def _clipped_edge_terms(xp, P, Q, second: bool = False):
     return cross, s[..., 0] + e[..., 0], s[..., 1] + e[..., 1]
 
 
-def convex_overlap(xp, P, Q):
+def convex_overlap(xp, P, Q, max_elements: int = 1 << 24):
     """Area and centroid of the intersection of convex polygons, pair by pair.
 
     ``A = |P ∩ Q|``, ``c = (1/A) ∫_{P∩Q} x dx`` (Green's theorem over clipped edges).
@@ -118,6 +118,9 @@ def convex_overlap(xp, P, Q):
     P : array (B, n, 2)
     Q : array (B, m, 2)
         Counter-clockwise convex polygons (box units); pair b is ``P[b], Q[b]``.
+    max_elements : int
+        Bound on ``B n m`` per pass: larger batches are split, so temporaries stay near
+        ``max_elements`` x 8 bytes x a few (about 0.5 GB at the default).
 
     Returns
     -------
@@ -126,6 +129,18 @@ def convex_overlap(xp, P, Q):
     cx, cy : arrays (B,)
         Centroids (NaN where the area is 0).
     """
+    per_pair = max(1, P.shape[1] * Q.shape[1])
+    step = max(1, max_elements // per_pair)
+    if P.shape[0] > step:
+        parts = [
+            _convex_overlap(xp, P[i : i + step], Q[i : i + step])
+            for i in range(0, P.shape[0], step)
+        ]
+        return tuple(xp.concatenate([p[k] for p in parts]) for k in range(3))
+    return _convex_overlap(xp, P, Q)
+
+
+def _convex_overlap(xp, P, Q):
     # Work relative to P's first vertex: the cross products are then of local size and do
     # not lose digits when the box is large.
     ref = P[:, :1, :]

@@ -24,6 +24,10 @@ def test_overlap_area_centroid_and_sat_match_shapely(shape):
     Q = transform(np, loc, x1 + d * np.cos(t), y1 + d * np.sin(t), rng.uniform(0, 2 * np.pi, B))
     area, cx, cy = convex_overlap(np, P, Q)
     overlap = sat_overlap(np, P, Q)
+    split = convex_overlap(np, P, Q, max_elements=7 * 32 * 32)  # batches of 7 pairs
+    assert all(
+        np.array_equal(u, v, equal_nan=True) for u, v in zip(split, (area, cx, cy), strict=True)
+    )
     for b in range(B):
         inter = shapely.Polygon(P[b]).intersection(shapely.Polygon(Q[b]))
         assert area[b] == pytest.approx(inter.area, abs=1e-9)
