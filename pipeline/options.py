@@ -116,6 +116,16 @@ class ImpenetrableOptions:
     patience : int
         Steps without a 0.1 % decrease of the total contact overlap before the DEM declares
         the pack jammed (PackingError).
+    normal : {"auto", "centres", "area"}
+        Direction of the normal force: ``centres``, the line of centres through the overlap
+        centroid (the paper, Table 3); ``area``, the gradient of the overlap area
+        (perpendicular to the chord between the two boundary crossings, the energy-based
+        normal of the paper's Table 1; ``exact`` only), which separates elongated particles
+        lying side by side that the centre line pushes along their length; ``auto``, the
+        paper's normal until the total overlap stalls for ``switch_after`` steps, then the
+        area normal (``info["normal_switch_step"]`` says when).
+    switch_after : int
+        Steps without progress before ``auto`` switches to the area normal.
     """
 
     overlap: str = "exact"
@@ -135,6 +145,8 @@ class ImpenetrableOptions:
     skin: float = 0.5
     check_every: int = 5
     patience: int = 20_000
+    normal: str = "auto"
+    switch_after: int = 300
 
 
 @dataclass(frozen=True)

@@ -78,6 +78,15 @@ def test_dense_small_pack_reaches_phi_0_8(shape):
     assert p.info["min_gap"] > 0.0
 
 
+@pytest.mark.parametrize("normal", ["centres", "area"])
+def test_both_normals_pack_elongated_ellipses(normal):
+    box, shape = 40.0, pl.SuperEllipse(3.0, 1.0)
+    p = pl.pack(shape, 0.5, box=box, packing="impenetrable", seed=4, normal=normal,
+                max_steps=50_000)
+    assert p.info["normal"] == normal and p.info["normal_switch_step"] is None
+    assert max_pair_overlap(shape, p.x, p.y, p.angle, box) <= 1e-6 * shape.area
+
+
 def test_sampled_overlap_method_packs_without_overlap():
     box = 30.0
     p = pl.pack(PENT, 0.5, box=box, packing="impenetrable", seed=3, overlap="sampled",
@@ -137,7 +146,7 @@ def test_overlap_kernels_match_shapely_and_geometry(shape):
     model = contact_model(shape, ImpenetrableOptions())
     poly = model.poly
     ai, aj, dx, dy = _random_pairs(rng, shape, 600, 2 * model.radius)
-    A, cx, cy = _exact_overlaps(np, shape, model, ai, aj, dx, dy)
+    A, cx, cy, gx, gy = _exact_overlaps(np, shape, model, ai, aj, dx, dy)
     P = transform(np, poly, np.zeros_like(dx), np.zeros_like(dx), ai)
     Q = transform(np, poly, dx, dy, aj)
     inter = shapely.intersection(shapely.polygons(P), shapely.polygons(Q))
@@ -149,8 +158,25 @@ def test_overlap_kernels_match_shapely_and_geometry(shape):
     assert np.abs(cy[big] - shapely.get_y(c)).max() < 1e-7
     A2, _, _ = convex_overlap(np, P, Q)                         # the lead's kernel agrees
     assert np.abs(A - A2).max() < 1e-9
-    A3, _, _ = slab_overlap(np, poly, ai, aj, dx, dy, len(poly))  # full window, centre line
+    A3, _, _, gx3, gy3 = slab_overlap(np, poly, ai, aj, dx, dy, len(poly))  # centre-line slab
     assert np.abs(A - A3).max() < 1e-9
+    assert np.abs(gx - gx3).max() < 1e-8 and np.abs(gy - gy3).max() < 1e-8
+
+
+@pytest.mark.parametrize("shape", [PENT, SE])
+def test_area_gradient_normal_is_minus_the_derivative_of_the_overlap(shape):
+    rng = np.random.default_rng(6)
+    model = contact_model(shape, ImpenetrableOptions())
+    ai, aj, dx, dy = _random_pairs(rng, shape, 200, 2 * model.radius)
+    A, _, _, gx, gy = _exact_overlaps(np, shape, model, ai, aj, dx, dy)
+    h = 1e-6
+    ddx = (_exact_overlaps(np, shape, model, ai, aj, dx + h, dy)[0]
+           - _exact_overlaps(np, shape, model, ai, aj, dx - h, dy)[0]) / (2 * h)
+    ddy = (_exact_overlaps(np, shape, model, ai, aj, dx, dy + h)[0]
+           - _exact_overlaps(np, shape, model, ai, aj, dx, dy - h)[0]) / (2 * h)
+    ok = A > 1e-3                                   # g is twice -dS/dd (both boundaries)
+    assert np.abs(0.5 * gx[ok] + ddx[ok]).max() < 1e-4 * (1 + np.abs(gx[ok]).max())
+    assert np.abs(0.5 * gy[ok] + ddy[ok]).max() < 1e-4 * (1 + np.abs(gy[ok]).max())
 
 
 def test_windowed_overlap_reports_windows_that_do_not_fit():
@@ -159,8 +185,8 @@ def test_windowed_overlap_reports_windows_that_do_not_fit():
     ai, aj, dx, dy = _random_pairs(rng, SE, 300, 2 * model.radius)
     axis = best_axis(np, SE, model.sigma, ai, aj, dx, dy)
     alpha = normal_angles(model.poly)
-    full, _, _, ok_full = windowed_overlap(np, model.poly, alpha, ai, aj, dx, dy, axis, 64)
-    small, _, _, ok = windowed_overlap(np, model.poly, alpha, ai, aj, dx, dy, axis, 4)
+    full, *_, ok_full = windowed_overlap(np, model.poly, alpha, ai, aj, dx, dy, axis, 64)
+    small, *_, ok = windowed_overlap(np, model.poly, alpha, ai, aj, dx, dy, axis, 4)
     assert ok_full.all() and not ok.all()
     assert np.abs(small[ok] - full[ok]).max() < 1e-10
 

@@ -61,6 +61,8 @@ _CHECKS = {
     "skin": (lambda v: v > 0, "a number > 0"),
     "check_every": (lambda v: v >= 1, "an integer >= 1"),
     "patience": (lambda v: v >= 1, "an integer >= 1"),
+    "normal": (lambda v: v in ("auto", "centres", "area"), "'auto', 'centres' or 'area'"),
+    "switch_after": (lambda v: v >= 1, "an integer >= 1"),
 }
 
 

@@ -178,7 +178,7 @@ def _window(xp, mask, W: int):
     prev = xp.roll(mask, 1, axis=1)
     begin = mask & ~prev
     has = begin.any(axis=1)
-    start = xp.where(has, xp.argmax(begin, axis=1), 0)
+    start = xp.where(has, xp.argmax(begin.astype(xp.int8), axis=1), 0)
     return (start[:, None] + xp.arange(W)[None, :]) % V
 
 
@@ -186,7 +186,8 @@ def _clip_terms(xp, ax, ay, bx, by, hnx, hny, hc):
     """Green's terms of segments a->b clipped by half-planes ``hn . p <= hc``.
 
     ax, ay, bx, by : (B, W) segment ends; hnx, hny, hc : (B, H) half-planes.
-    Returns cross (B, W) = s x e and the sums s + e, for the clipped pieces.
+    Returns cross (B, W) = s x e and the sums s + e, for the clipped pieces, and (B,) the sum
+    over the pieces of their outward normal times their length.
     """
     ddx = bx - ax
     ddy = by - ay
@@ -204,7 +205,10 @@ def _clip_terms(xp, ax, ay, bx, by, hnx, hny, hc):
     sx, sy = ax + t0 * ddx, ay + t0 * ddy
     ex, ey = ax + t1 * ddx, ay + t1 * ddy
     cross = xp.where(ok, sx * ey - sy * ex, 0.0)
-    return cross, sx + ex, sy + ey
+    # the pieces' outward normals times their lengths (for the area-gradient normal)
+    gx = xp.where(ok, ey - sy, 0.0).sum(axis=1)
+    gy = xp.where(ok, sx - ex, 0.0).sum(axis=1)
+    return cross, sx + ex, sy + ey, gx, gy
 
 
 def slab_overlap(xp, poly, ai, aj, dx, dy, W: int, axis=None):
@@ -232,6 +236,11 @@ def slab_overlap(xp, poly, ai, aj, dx, dy, W: int, axis=None):
         ``|P_i ∩ P_j|`` (0 for disjoint pairs).
     cx, cy : arrays (B,)
         Centroid of the intersection relative to particle i's centre (0 where area is 0).
+    gx, gy : arrays (B,)
+        ``-2 dS/dd`` (S the overlap area, d the offset of j): the sum over the intersection's
+        boundary pieces from P of their outward normals times lengths, minus that over Q's
+        pieces (each sum is ``-dS/dd``, the chord between the two crossings turned by 90
+        degrees). Its direction is the area-based contact normal from i to j.
     """
     V = poly.shape[0]
     W = min(int(W), V)
@@ -260,18 +269,19 @@ def slab_overlap(xp, poly, ai, aj, dx, dy, W: int, axis=None):
     snx = xp.stack([-nx, nx], axis=1)
     sny = xp.stack([-ny, ny], axis=1)
     sc = xp.stack([-t0, t1], axis=1)
-    c1, sx1, sy1 = _clip_terms(xp, pax, pay, pbx, pby,
-                               xp.concatenate([qnx, snx], 1), xp.concatenate([qny, sny], 1),
-                               xp.concatenate([qc, sc], 1))
-    c2, sx2, sy2 = _clip_terms(xp, qax, qay, qbx, qby,
-                               xp.concatenate([pnx, snx], 1), xp.concatenate([pny, sny], 1),
-                               xp.concatenate([pc, sc], 1))
+    c1, sx1, sy1, g1x, g1y = _clip_terms(
+        xp, pax, pay, pbx, pby, xp.concatenate([qnx, snx], 1), xp.concatenate([qny, sny], 1),
+        xp.concatenate([qc, sc], 1))
+    c2, sx2, sy2, g2x, g2y = _clip_terms(
+        xp, qax, qay, qbx, qby, xp.concatenate([pnx, snx], 1), xp.concatenate([pny, sny], 1),
+        xp.concatenate([pc, sc], 1))
     area = 0.5 * (c1.sum(1) + c2.sum(1))
     mx = ((sx1 * c1).sum(1) + (sx2 * c2).sum(1)) / 6.0
     my = ((sy1 * c1).sum(1) + (sy2 * c2).sum(1)) / 6.0
     pos = (area > 0) & (t0 < t1)
     safe = xp.where(pos, area, 1.0)
-    return xp.where(pos, area, 0.0), xp.where(pos, mx / safe, 0.0), xp.where(pos, my / safe, 0.0)
+    z = lambda v: xp.where(pos, v, 0.0)  # noqa: E731
+    return z(area), z(mx / safe), z(my / safe), z(g1x - g2x), z(g1y - g2y)
 
 
 def polygons_separated(xp, poly, ai, aj, dx, dy):
@@ -381,8 +391,8 @@ def windowed_overlap(xp, poly, alpha, ai, aj, dx, dy, axis, W: int):
 
     Returns
     -------
-    area, cx, cy : arrays (B,)
-        As :func:`slab_overlap` (centroid relative to particle i's centre).
+    area, cx, cy, gx, gy : arrays (B,)
+        As :func:`slab_overlap`.
     ok : bool array (B,)
         False where the edges meeting the slab do not fit in the window: redo those pairs
         with a larger W.
@@ -417,12 +427,10 @@ def windowed_overlap(xp, poly, alpha, ai, aj, dx, dy, axis, W: int):
         ok = xp.ones(dx.shape, dtype=bool)
     else:
         ok = ~mp[:, 0] & ~mp[:, -1] & ~mq[:, 0] & ~mq[:, -1]
-    area = xp.zeros(dx.shape, dtype=xp.float64)
-    cx = xp.zeros(dx.shape, dtype=xp.float64)
-    cy = xp.zeros(dx.shape, dtype=xp.float64)
+    area, cx, cy, gx, gy = (xp.zeros(dx.shape, dtype=xp.float64) for _ in range(5))
     sel = xp.nonzero(ok & mp.any(axis=1) & mq.any(axis=1))[0]   # clip only what fits
     if sel.shape[0] == 0:
-        return area, cx, cy, ok
+        return area, cx, cy, gx, gy, ok
     Px, Py, Qx, Qy = Px[sel], Py[sel], Qx[sel], Qy[sel]
     nx, ny, t0, t1 = nx[sel], ny[sel], t0[sel], t1[sel]
     pax, pay, pbx, pby = Px[:, :-1], Py[:, :-1], Px[:, 1:], Py[:, 1:]
@@ -434,12 +442,12 @@ def windowed_overlap(xp, poly, alpha, ai, aj, dx, dy, axis, W: int):
     snx = xp.stack([-nx, nx], axis=1)
     sny = xp.stack([-ny, ny], axis=1)
     sc = xp.stack([-t0, t1], axis=1)
-    c1, sx1, sy1 = _clip_terms(xp, pax, pay, pbx, pby,
-                               xp.concatenate([qnx, snx], 1), xp.concatenate([qny, sny], 1),
-                               xp.concatenate([qc, sc], 1))
-    c2, sx2, sy2 = _clip_terms(xp, qax, qay, qbx, qby,
-                               xp.concatenate([pnx, snx], 1), xp.concatenate([pny, sny], 1),
-                               xp.concatenate([pc, sc], 1))
+    c1, sx1, sy1, g1x, g1y = _clip_terms(
+        xp, pax, pay, pbx, pby, xp.concatenate([qnx, snx], 1), xp.concatenate([qny, sny], 1),
+        xp.concatenate([qc, sc], 1))
+    c2, sx2, sy2, g2x, g2y = _clip_terms(
+        xp, qax, qay, qbx, qby, xp.concatenate([pnx, snx], 1), xp.concatenate([pny, sny], 1),
+        xp.concatenate([pc, sc], 1))
     a = 0.5 * (c1.sum(1) + c2.sum(1))
     mx = ((sx1 * c1).sum(1) + (sx2 * c2).sum(1)) / 6.0
     my = ((sy1 * c1).sum(1) + (sy2 * c2).sum(1)) / 6.0
@@ -448,4 +456,6 @@ def windowed_overlap(xp, poly, alpha, ai, aj, dx, dy, axis, W: int):
     area[sel] = xp.where(pos, a, 0.0)
     cx[sel] = xp.where(pos, mx / safe, 0.0)
     cy[sel] = xp.where(pos, my / safe, 0.0)
-    return area, cx, cy, ok
+    gx[sel] = xp.where(pos, g1x - g2x, 0.0)
+    gy[sel] = xp.where(pos, g1y - g2y, 0.0)
+    return area, cx, cy, gx, gy, ok

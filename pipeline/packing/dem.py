@@ -167,40 +167,38 @@ def contact_model(shape: Shape, opts: ImpenetrableOptions) -> ContactModel:
                         dt=float(dt))
 
 
-def _exact_overlaps(xp, shape, model: ContactModel, ai, aj, dx, dy):
-    """Contact overlap area and centroid (relative to i) of candidate pairs, by slab windows.
+def _exact_overlaps(xp, shape, model: ContactModel, ai, aj, dx, dy, dev=None):
+    """Contact overlap area, centroid (relative to i) and area gradient of candidate pairs.
 
     Polygons with few sides use the full polygons (one call); curved shapes first find a thin
     slab from the support function (:func:`~.contacts.best_axis`), drop the pairs it shows
-    apart and bucket the rest by the number of edges meeting the slab.
+    apart and grow the edge window (4, 8, ... V) only for the pairs that need it.
+
+    Returns
+    -------
+    area, cx, cy, gx, gy : arrays (B,)
     """
-    poly = xp.asarray(model.poly)
+    poly, alpha = dev if dev is not None else (xp.asarray(model.poly), xp.asarray(model.alpha))
     V = model.poly.shape[0]
     B = int(ai.shape[0])
-    area = xp.zeros(B, dtype=xp.float64)
-    cx = xp.zeros(B, dtype=xp.float64)
-    cy = xp.zeros(B, dtype=xp.float64)
-    if B == 0:
-        return area, cx, cy
-    if V <= 8:
+    if V <= 8 or B == 0:
         return slab_overlap(xp, poly, ai, aj, dx, dy, V)
+    out = [xp.zeros(B, dtype=xp.float64) for _ in range(5)]
     axis = best_axis(xp, shape, model.sigma, ai, aj, dx, dy)
     todo = xp.nonzero(axis[2] < axis[3])[0]      # the others are apart
-    alpha = xp.asarray(model.alpha)
     W = 4
     while todo.shape[0]:
         sub = tuple(v[todo] for v in axis)
-        a, x_, y_, ok = windowed_overlap(xp, poly, alpha, ai[todo], aj[todo], dx[todo],
-                                         dy[todo], sub, W)
+        *vals, ok = windowed_overlap(xp, poly, alpha, ai[todo], aj[todo], dx[todo], dy[todo],
+                                     sub, W)
         done = todo[ok]
-        area[done] = a[ok]
-        cx[done] = x_[ok]
-        cy[done] = y_[ok]
+        for o, v in zip(out, vals, strict=True):
+            o[done] = v[ok]
         if W >= V:
             break
         todo = todo[~ok]
         W *= 2
-    return area, cx, cy
+    return tuple(out)
 
 
 def _true_separated(xp, shape: Shape, ai, aj, dx, dy):
@@ -217,10 +215,11 @@ def true_overlaps(xp, shape: Shape, x, y, angle, box: float):
     -------
     n_overlapping : int
     min_gap : float
-        Smallest certified gap over pairs closer than two circumradii (inf if none).
+        Smallest certified gap over pairs closer than 2.2 circumradii (inf if none).
     """
     X, Y, A = (xp.asarray(np.asarray(v, dtype=np.float64)) for v in (x, y, angle))
-    i, j, dx, dy = neighbor_pairs(xp, X, Y, box, 2.0 * shape.circumradius)
+    # a little beyond contact (2.2 R) so that the smallest gap of touching pairs is reported
+    i, j, dx, dy = neighbor_pairs(xp, X, Y, box, 2.2 * shape.circumradius)
     if i.shape[0] == 0:
         return 0, math.inf
     sep, gap = _true_separated(xp, shape, A[i], A[j], dx, dy)
@@ -271,20 +270,24 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
     om = xp.zeros(N)
     dt = model.dt
     exact = opts.overlap == "exact"
+    dev = (xp.asarray(model.poly), xp.asarray(model.alpha))   # copied to the device once
+    area_normal = opts.normal == "area" and exact
+    can_switch = opts.normal == "auto" and exact
     cut = 2.0 * model.radius
     skin = float(opts.skin)
     list_cut = cut + skin
     ref_x = ref_y = None
     pi_ = pj_ = None
-    best_total = math.inf
-    best_step = 0
+    best_total = half_total = math.inf
+    best_step = half_step = 0
     step = 0
     info = {"method": f"dem-{opts.overlap}", "n_particles": N, "dt": dt,
             "k_n": model.k_n, "gamma_n": model.gamma_n, "gamma_t": model.gamma_t,
             "k_t": model.k_t, "mu": model.mu, "mass": model.mass, "inertia": model.inertia,
             "margin": float(model.scale - 1.0) if not exact else float(
                 np.hypot(model.poly[:, 0], model.poly[:, 1]).max() / shape.circumradius - 1.0),
-            "list_builds": 0}
+            "list_builds": 0, "normal": opts.normal if exact else "centres",
+            "normal_switch_step": None}
     while True:
         # --- broad phase: Verlet list ----------------------------------------------------
         if ref_x is None or float(xp.maximum(
@@ -300,9 +303,10 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
         ai, aj = th[i], th[j]
         # --- narrow phase ----------------------------------------------------------------
         if exact:
-            S, cx, cy = _exact_overlaps(xp, shape, model, ai, aj, dx, dy)
+            S, cx, cy, gx, gy = _exact_overlaps(xp, shape, model, ai, aj, dx, dy, dev)
         else:
             S, cx, cy = _sampled_overlaps(xp, shape, model, ai, aj, dx, dy, opts.sample_points)
+            gx, gy = dx, dy                       # no boundary: the centre line
         hit = xp.nonzero(S > 0)[0]
         n_hit = int(hit.shape[0])
         total = float(S.sum())
@@ -319,24 +323,40 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
                             min_gap=gap, max_residual_overlap=0.0, contact_overlap=total)
                 return Packing(shape, xh, yh, th_h, box=box, phi=N * shape.area / box**2,
                                info=info)
+        failure = None
         if not math.isfinite(total):
-            raise PackingError(f"impenetrable DEM diverged at step {step} (non-finite "
-                               f"overlap); lower dt (now {dt:.3g}) or k_n")
-        if total < best_total * (1.0 - 1e-3):
+            failure = (f"impenetrable DEM diverged at step {step} (non-finite overlap); "
+                       f"lower dt (now {dt:.3g}) or k_n")
+        elif total < best_total * (1.0 - 1e-3):
             best_total, best_step = total, step
-        elif step - best_step > opts.patience:
-            raise PackingError(
-                f"impenetrable DEM jammed: the total overlap ({total:.3g}) has not decreased "
-                f"for {opts.patience} steps at phi = {phi:g} ({shape.label}); lower phi, or "
-                "raise patience / max_steps")
-        if step >= opts.max_steps:
-            raise PackingError(
-                f"impenetrable DEM: {n_hit} pairs still overlap after max_steps = "
-                f"{opts.max_steps} at phi = {phi:g} ({shape.label}); raise max_steps or "
-                "lower phi")
+        if failure is None and can_switch:
+            if total < 0.5 * half_total:
+                half_total, half_step = total, step
+            elif step - half_step > opts.switch_after:
+                # the paper's centre-line normal has stalled (the overlap did not halve in
+                # switch_after steps; typically elongated particles side by side, pushed along
+                # their length): continue with the area-gradient normal
+                can_switch, area_normal = False, True
+                best_total, best_step = total, step
+                info["normal_switch_step"] = step
+        if failure is None and step - best_step > opts.patience:
+            failure = (f"impenetrable DEM jammed: the total overlap ({total:.3g}, {n_hit} "
+                       f"pairs) has not decreased for {opts.patience} steps at phi = {phi:g} "
+                       f"({shape.label}); lower phi, or raise patience / max_steps")
+        if failure is None and step >= opts.max_steps:
+            failure = (f"impenetrable DEM: {n_hit} pairs still overlap after max_steps = "
+                       f"{opts.max_steps} at phi = {phi:g} ({shape.label}); raise max_steps "
+                       "or lower phi")
+        if failure is not None:
+            err = PackingError(failure)
+            # the last state, for diagnosis (never a result: it overlaps)
+            err.poses = tuple(np.array(to_host(v)) for v in (x, y, th))
+            err.steps = step
+            raise err
         # --- forces (Table 2) ------------------------------------------------------------
+        nvx, nvy = (gx[hit], gy[hit]) if area_normal else (dx[hit], dy[hit])
         fx, fy, tq = _forces(xp, model, i[hit], j[hit], dx[hit], dy[hit], S[hit], cx[hit],
-                             cy[hit], vx, vy, om, N)
+                             cy[hit], nvx, nvy, vx, vy, om, N)
         # --- leapfrog (eqs. 10-13) -------------------------------------------------------
         vx = vx + fx * (dt / model.mass)
         vy = vy + fy * (dt / model.mass)
@@ -367,8 +387,11 @@ def _sampled_overlaps(xp, shape, model, ai, aj, dx, dy, sample_points):
     return S, cx, cy
 
 
-def _forces(xp, m: ContactModel, i, j, dx, dy, S, cx, cy, vx, vy, om, N):
+def _forces(xp, m: ContactModel, i, j, dx, dy, S, cx, cy, nvx, nvy, vx, vy, om, N):
     """Forces and torques of Table 2 / eqs. (5)-(9), summed per particle.
+
+    ``(nvx, nvy)`` is the (unnormalized) contact normal from i to j: the centre line ``d``
+    (the paper) or the area gradient.
 
     Returns
     -------
@@ -377,10 +400,15 @@ def _forces(xp, m: ContactModel, i, j, dx, dy, S, cx, cy, vx, vy, om, N):
     if i.shape[0] == 0:
         z = xp.zeros(N)
         return z, z.copy(), z.copy()
+    norm = xp.sqrt(nvx * nvx + nvy * nvy)
+    good = norm > 0
+    safe = xp.where(good, norm, 1.0)
     dist = xp.sqrt(dx * dx + dy * dy)
-    safe = xp.where(dist > 0, dist, 1.0)
-    nx = xp.where(dist > 0, dx / safe, 1.0)
-    ny = xp.where(dist > 0, dy / safe, 0.0)
+    dsafe = xp.where(dist > 0, dist, 1.0)
+    # a degenerate normal (coincident centres, or no boundary piece) falls back to the centre
+    # line, and to x for coincident centres
+    nx = xp.where(good, nvx / safe, xp.where(dist > 0, dx / dsafe, 1.0))
+    ny = xp.where(good, nvy / safe, xp.where(dist > 0, dy / dsafe, 0.0))
     rix, riy = cx, cy                      # R_c,i: contact point from i's centre
     rjx, rjy = cx - dx, cy - dy            # R_c,j
     # eq. (6): velocity of j's material point at p_c relative to i's

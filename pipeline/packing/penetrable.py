@@ -165,7 +165,7 @@ def pack_penetrable(
             u = cov.own_area(rows, ac, Lc)
             dist = xp.abs(base + u / box2 - phi)
             ok = (dist <= half) | (dist < cur) if greedy else dist <= half
-            hit = int(xp.argmax(ok))
+            hit = int(xp.argmax(ok.astype(xp.int8)))
             if bool(ok[hit]):
                 info["n_proposals"] += hit + 1
                 cov.insert(i, rows[hit], ac[hit], Lc[hit])

@@ -267,7 +267,7 @@ class RowCoverage:
         if not bool(free.any(axis=1).all()):
             self._grow()
             free = self.owner[rows] < 0
-        slot = xp.argmax(free, axis=1)
+        slot = xp.argmax(free.astype(xp.int8), axis=1)
         self.start[rows, slot] = a
         self.length[rows, slot] = L
         self.owner[rows, slot] = i
@@ -320,9 +320,12 @@ def polygon_chord(poly_local: np.ndarray):
     reach = float(np.hypot(poly_local[:, 0], poly_local[:, 1]).max())
     Wk = 4.0 * reach + 1.0
 
+    cache = {}
+
     def chord(xp, dy, angle):
-        vx = xp.asarray(poly_local[:, 0])
-        vy = xp.asarray(poly_local[:, 1])
+        if xp not in cache:                      # one host-to-device copy per namespace
+            cache[xp] = (xp.asarray(poly_local[:, 0]), xp.asarray(poly_local[:, 1]))
+        vx, vy = cache[xp]
         th = angle[:, 0]
         c, s = xp.cos(th)[:, None], xp.sin(th)[:, None]
         px = c * vx[None, :] - s * vy[None, :]
