@@ -1,0 +1,266 @@
+"""Benchmarks of the packers: penetrable at a precise fraction (Table 5), impenetrable DEM
+at phi 0.8 and at N = 10^4, and the paper's sampled overlap against the exact one.
+
+Errors: the penetrable fraction from an independent exact union (squares) or a rigorous
+inscribed/circumscribed bracket (super-ellipses); the impenetrable packs' largest residual
+overlap from shapely intersections of the true shapes (circumscribing polygons for curved
+shapes, so the check can only over-report); the overlap areas against shapely
+intersections of 1024-gons.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+import numpy as np
+
+from .common import Context, repeats_for, row, timed
+
+__all__ = ["bench_penetrable", "bench_impenetrable", "bench_overlap", "bench_large",
+           "max_overlap"]
+
+PAPER_T5 = {"superellipse": {1e-2: 0.13, 1e-3: 0.78, 1e-4: 6.46, 1e-5: 43.25},
+            "square": {1e-2: 0.06, 1e-3: 0.21, 1e-4: 2.71, 1e-5: 18.52}}
+
+
+def _pl():
+    import pipeline as pl  # noqa: PLC0415
+
+    return pl
+
+
+def _timed_pack(ctx, fn):
+    t0 = time.perf_counter()
+    p = fn()
+    ctx.sync()
+    return time.perf_counter() - t0, p
+
+
+# ----------------------------------------------------------------------------- penetrable
+def fraction_error(pack, target: float) -> float:
+    """Worst-case ``|phi_true - target|`` from an independent exact union: exact for polygons,
+    the rigorous bracket of 2048-gon unions for curved shapes."""
+    from ..packing.union import union_bracket, union_fraction  # noqa: PLC0415
+    from ..shapes import RegularPolygon  # noqa: PLC0415
+
+    if isinstance(pack.shape, RegularPolygon):
+        phi, _ = union_fraction(pack.shape, pack.x, pack.y, pack.angle, pack.box)
+        return abs(phi - target)
+    lo, hi = union_bracket(pack.shape, pack.x, pack.y, pack.angle, pack.box, vertices=2048)
+    return max(abs(lo - target), abs(hi - target))
+
+
+def bench_penetrable(ctx: Context) -> list[dict]:
+    """Table 5: penetrable phi 0.8 (box 100, N 820) at tolerances 1e-2 ... 1e-5.
+
+    Seconds: median over seeds (each seed is one pack; the time of one draw varies with
+    the seed). Error: the worst seed's ``|phi_true - 0.8|`` from the independent union.
+    """
+    pl = _pl()
+    shapes = {"superellipse": pl.SuperEllipse(kappa=1.5, m=1.5), "square": pl.RegularPolygon(4)}
+    if ctx.quick:
+        plan, seeds = {"square": [1e-3]}, [1]
+    else:
+        plan, seeds = {k: [1e-2, 1e-3, 1e-4, 1e-5] for k in shapes}, [1, 2, 3]
+    # warm-up (imports, caches)
+    pl.pack(shapes["square"], 0.3, box=30.0, packing="penetrable", seed=0, tolerance=1e-3,
+            backend=ctx.backend)
+    out = []
+    for name, tols in plan.items():
+        for tol in tols:
+            if not ctx.affordable(3.0 * len(seeds)):
+                continue
+            times, errs = [], []
+            for s in seeds:
+                t, p = _timed_pack(ctx, lambda s=s, tol=tol, name=name: pl.pack(
+                    shapes[name], 0.8, box=100.0, packing="penetrable", seed=s, tolerance=tol,
+                    backend=ctx.backend))
+                times.append(t)
+                errs.append(fraction_error(p, 0.8))
+            head = tol == 1e-5
+            out.append(row("boolean-gibbs", f"{name}, tolerance {tol:.0e}",
+                           statistics.median(times), max(errs), "max over seeds |phi - 0.8|",
+                           "exact union (square) / rigorous 2048-gon bracket (super-ellipse)",
+                           tolerance=tol, seeds=len(seeds), paper_seconds=PAPER_T5[name][tol],
+                           headline=head, target_seconds=ctx.target(5.0, 1.0) if head
+                           else math.nan, target_error=tol))
+    return out
+
+
+# ----------------------------------------------------------------------------- impenetrable
+def max_overlap(pack, vertices: int = 512) -> float:
+    """Largest pairwise overlap area of the true shapes over the particle area (periodic).
+
+    Polygons use their exact vertices; curved shapes their circumscribed ``vertices``-gon
+    (a superset), so a zero is a certificate and a positive value an upper bound.
+    """
+    import shapely  # noqa: PLC0415
+
+    from ..packing.union import periodic_polygons  # noqa: PLC0415
+    from ..shapes import RegularPolygon  # noqa: PLC0415
+
+    mode = "area" if isinstance(pack.shape, RegularPolygon) else "circumscribed"
+    polys = periodic_polygons(pack.shape, pack.x, pack.y, pack.angle, pack.box, vertices, mode)
+    tree = shapely.STRtree(polys)
+    a, b = tree.query(polys, predicate="intersects")
+    keep = a < b
+    if not keep.any():
+        return 0.0
+    areas = shapely.area(shapely.intersection(polys[a[keep]], polys[b[keep]]))
+    return float(areas.max()) / pack.shape.area
+
+
+def bench_impenetrable(ctx: Context) -> list[dict]:
+    """DEM at phi 0.8, box 100, N 407: pentagons and super-ellipses kappa 1.5, m 1.5.
+
+    Seconds: median over seeds. Error: the worst seed's largest residual overlap (shapely).
+    """
+    pl = _pl()
+    shapes = {"pentagon": pl.RegularPolygon(5),
+              "superellipse k1.5 m1.5": pl.SuperEllipse(kappa=1.5, m=1.5)}
+    if ctx.quick:
+        plan, seeds, phi, box = {"pentagon": ["exact"]}, [1], 0.5, 40.0
+    else:
+        plan = {"pentagon": ["exact", "sampled"], "superellipse k1.5 m1.5": ["exact"]}
+        seeds, phi, box = [1, 2, 3], 0.8, 100.0
+    pl.pack(shapes["pentagon"], 0.3, box=30.0, packing="impenetrable", seed=0,
+            backend=ctx.backend)                                    # warm-up
+    out = []
+    for name, methods in plan.items():
+        for method in methods:
+            opts = {"overlap": method}
+            if method == "sampled":
+                opts["sample_points"] = 10_000 if ctx.gpu else 1_000
+            est = (4.0 if method == "exact" else 30.0) * len(seeds)
+            if not ctx.affordable(est):
+                continue
+            times, errs, steps = [], [], []
+            for s in seeds:
+                t, p = _timed_pack(ctx, lambda s=s, opts=opts, name=name: pl.pack(
+                    shapes[name], phi, box=box, packing="impenetrable", seed=s,
+                    backend=ctx.backend, **opts))
+                times.append(t)
+                errs.append(max_overlap(p))
+                steps.append(p.info.get("steps", 0))
+            head = method == "exact" and not ctx.quick
+            setting = f"{name}, phi {phi:g}, N {p.n_particles}, overlap {method}" + (
+                f" ({opts['sample_points']} points/pair)" if method == "sampled" else "")
+            out.append(row(f"dem-{method}", setting, statistics.median(times), max(errs),
+                           "max residual overlap / particle area",
+                           "shapely intersections of the true shapes (circumscribed "
+                           "512-gons for curves)", steps=int(statistics.median(steps)),
+                           headline=head, target_seconds=ctx.target(30.0, 2.0) if head
+                           else math.nan, target_error=0.0 if head else math.nan))
+    return out
+
+
+def bench_large(ctx: Context) -> list[dict]:
+    """DEM of N = 10^4 squares at phi 0.7 (box 529.6): the scaling case (GPU target 60 s)."""
+    pl = _pl()
+    shape = pl.RegularPolygon(4)
+    N = 200 if ctx.quick else 10_000
+    phi = 0.7
+    box = math.sqrt(N * shape.area / phi)
+    est = 2.0 if ctx.quick else (60.0 if ctx.gpu else 900.0)
+    if not ctx.affordable(est):
+        return [row("dem-exact", f"squares, phi 0.7, N {N}", math.nan, math.nan, "", "",
+                    note="skipped: not enough budget left")]
+    t, p = _timed_pack(ctx, lambda: pl.pack(shape, phi, box=box, packing="impenetrable",
+                                            seed=1, backend=ctx.backend))
+    head = not ctx.quick and ctx.gpu
+    return [row("dem-exact", f"squares, phi 0.7, N {p.n_particles}, box {box:.1f}", t,
+                max_overlap(p), "max residual overlap / particle area",
+                "shapely intersections of the true shapes", steps=p.info.get("steps", 0),
+                headline=head, target_seconds=60.0 if head else math.nan,
+                target_error=0.0 if head else math.nan)]
+
+
+# ----------------------------------------------------------------------------- overlap
+def _contact_pairs(shape, N: int, box: float, seed: int, max_pairs: int):
+    """Overlapping pairs of a random (initial DEM) state: angles, offsets and exact areas."""
+    import shapely  # noqa: PLC0415
+
+    from ..packing.contacts import neighbor_pairs  # noqa: PLC0415
+
+    rng = np.random.default_rng(seed)
+    u = rng.random((N, 3))
+    x, y, a = u[:, 0] * box, u[:, 1] * box, u[:, 2] * 2 * np.pi
+    i, j, dx, dy = neighbor_pairs(np, x, y, box, 2.0 * shape.circumradius)
+    i, j, dx, dy = i[:max_pairs], j[:max_pairs], dx[:max_pairs], dy[:max_pairs]
+    zero = np.zeros(len(i))
+    P = shapely.polygons(shape.world_polygons(zero, zero, a[i], n=1024))
+    Q = shapely.polygons(shape.world_polygons(dx, dy, a[j], n=1024))
+    exact = shapely.area(shapely.intersection(P, Q))
+    return a[i], a[j], dx, dy, exact
+
+
+def bench_overlap(ctx: Context) -> list[dict]:
+    """Overlap area per DEM step: the paper's point sampling against exact clipping.
+
+    All touching pairs of a random phi 0.8 state (N 407, box 100, the DEM's first step) of
+    super-ellipses kappa 1.5, m 1.5 and of pentagons. Error: max over pairs of
+    ``|S - S_ref| / A`` against shapely intersections of 1024-gons (exact vertices for the
+    pentagons).
+    """
+    pl = _pl()
+    from ..options import ImpenetrableOptions  # noqa: PLC0415
+    from ..packing import dem  # noqa: PLC0415
+    from ..packing.sampled import sampled_overlap  # noqa: PLC0415
+
+    xp = ctx.xp
+    shapes = {"superellipse k1.5 m1.5": pl.SuperEllipse(kappa=1.5, m=1.5),
+              "pentagon": pl.RegularPolygon(5)}
+    if ctx.quick:
+        shapes = {"superellipse k1.5 m1.5": shapes["superellipse k1.5 m1.5"]}
+    max_pairs = 200 if ctx.quick else 100_000
+    points = [100, 1_000] if ctx.quick else [100, 1_000, 10_000, 100_000] + (
+        [1_000_000] if ctx.gpu else [])
+    kind = "max over pairs |S - S_exact| / A"
+    src = "shapely intersection of 1024-gons (pentagons: exact vertices)"
+    out = []
+    for name, shape in shapes.items():
+        ai, aj, dx, dy, ref = _contact_pairs(shape, 407, 100.0, 1, max_pairs)
+        hit = ref > 0
+        ai, aj, dx, dy, ref = (v[hit] for v in (ai, aj, dx, dy, ref))
+        B = len(ref)
+        dev = [xp.asarray(v) for v in (ai, aj, dx, dy)]
+        label = f"{name}, {B} overlapping pairs of a random phi 0.8 state"
+        verts = [64] if isinstance(shape, pl.RegularPolygon) else [32, 64, 128, 256]
+        for V in verts:
+            model = dem.contact_model(shape, ImpenetrableOptions(polygon_vertices=V,
+                                                                 margin=1e-9))
+
+            def exact(model=model, shape=shape, dev=dev):
+                return dem._exact_overlaps(xp, shape, model, *dev)[0]
+
+            t, S, _ = timed_local(ctx, exact)
+            err = np.abs(np.asarray(_host(S)) - ref).max() / shape.area
+            setting = label + ("" if isinstance(shape, pl.RegularPolygon)
+                               else f", {V}-gon contact shape")
+            out.append(row("exact (slab clipping)", setting, t, err, kind, src, pairs=B,
+                           vertices=V))
+        for n in points:
+            est = B * n * 4e-8 * (0.02 if ctx.gpu else 1.0)
+            if not ctx.affordable(est * 3):
+                continue
+
+            def sampled(n=n, shape=shape, dev=dev):
+                return sampled_overlap(xp, shape, 1.0, *dev, n)[0]
+
+            t, S, _ = timed_local(ctx, sampled, 3 if est < 5 else 1)
+            err = np.abs(np.asarray(_host(S)) - ref).max() / shape.area
+            out.append(row("sampled (paper)", f"{label}, {n:.0e} points/pair", t, err, kind,
+                           src, pairs=B, sample_points=n))
+    return out
+
+
+def _host(a):
+    from ..backend import to_host  # noqa: PLC0415
+
+    return to_host(a)
+
+
+def timed_local(ctx, fn, repeats=None):
+    return timed(ctx, fn, repeats if repeats is not None else repeats_for(ctx, 0.1))
