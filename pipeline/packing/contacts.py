@@ -86,7 +86,7 @@ def neighbor_pairs(xp, x, y, box: float, cutoff: float):
             slot = first[nb][:, None] + k[None, :]
             valid = k[None, :] < n_nb[:, None]
             cand = order[xp.where(valid, slot, 0)]
-            me = xp.broadcast_to(xp.arange(N, dtype=xp.int64)[:, None], cand.shape)
+            me = xp.arange(N, dtype=xp.int64)[:, None] + 0 * cand   # a real array, not a view
             if ox == 0 and oy == 0:
                 valid = valid & (cand > me)
             ii.append(me[valid])

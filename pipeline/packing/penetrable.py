@@ -107,6 +107,11 @@ def pack_penetrable(
         raise InvalidParameter(
             "phi", phi, f"gives N = 0 particles in a box of {box:g}; use a larger box or phi"
         )
+    lo_reach, hi_reach = shape.area / box**2, N * shape.area / box**2
+    if phi - tol > hi_reach or phi + tol < lo_reach:
+        raise InvalidParameter(
+            "phi", phi, f"is out of reach of N = {N} particles in a box of {box:g} (their union "
+            f"covers between {lo_reach:.4g} and {hi_reach:.4g}); use a larger box")
     x, y, a = _draw(rng, N, box)
     check = partial(union_fraction, shape, box=box, vertices=opts.check_vertices)
     phi_x, err = check(x, y, a)

@@ -85,14 +85,14 @@ def run_case(label, shape, phi, packing, kw, seed=2022, backend="numpy", check=T
     """Pack one case and check it; returns a row dict."""
     kw = dict(kw)
     box = kw.pop("box", 100.0)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     p = pack(shape, phi, box=box, packing=packing, seed=seed, backend=backend, **kw)
-    sec = time.perf_counter() - t
+    sec, cpu = time.perf_counter() - t, time.process_time() - c
     row = {"case": label, "packing": packing, "N": p.n_particles, "phi_target": phi,
-           "phi": p.phi, "seconds": sec, "backend": p.info.get("backend")}
+           "phi": p.phi, "seconds": sec, "cpu_seconds": cpu, "backend": p.info.get("backend")}
     if packing == "impenetrable":
         row.update(steps=p.info["steps"], psi6=psi6(p), psi6_local=psi6_local(p),
-                   min_gap=p.info["min_gap"])
+                   min_gap=p.info["min_gap"], switch=p.info.get("normal_switch_step"))
         if check:
             row["max_overlap"] = max_pair_overlap(shape, p.x, p.y, p.angle, box) / shape.area
     else:
@@ -117,12 +117,13 @@ def highest_fraction(shape: Shape, start=0.80, step=0.02, box=100.0, max_steps=2
     rows = []
     phi = start
     while phi < 0.999:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         try:
             p = pack(shape, phi, box=box, packing="impenetrable", seed=seed, backend=backend,
                      max_steps=max_steps, patience=max_steps // 4)
             rows.append({"case": shape.label, "phi": p.phi, "N": p.n_particles, "ok": True,
                          "steps": p.info["steps"], "seconds": time.perf_counter() - t,
+                         "cpu_seconds": time.process_time() - c,
                          "psi6": psi6(p), "psi6_local": psi6_local(p)})
         except PackingError as e:
             rows.append({"case": shape.label, "phi": phi, "ok": False,
@@ -172,12 +173,12 @@ def main(argv=None) -> int:
     imp = [r for r in rows if r["packing"] == "impenetrable"]
     pen = [r for r in rows if r["packing"] == "penetrable"]
     if imp:
-        print(_table(imp, ["group", "case", "N", "phi", "steps", "seconds", "psi6",
-                           "psi6_local", "min_gap", "max_overlap"]))
+        print(_table(imp, ["group", "case", "N", "phi", "steps", "seconds", "cpu_seconds",
+                           "switch", "psi6", "psi6_local", "min_gap", "max_overlap"]))
     if pen:
         print()
-        print(_table(pen, ["case", "N", "phi", "seconds", "proposals", "checks", "error_bound",
-                           "exact_lo", "exact_hi", "in_window"]))
+        print(_table(pen, ["case", "N", "phi", "seconds", "cpu_seconds", "proposals", "checks",
+                           "error_bound", "exact_lo", "exact_hi", "in_window"]))
     high = []
     if args.highest:
         for shape in (Disk(), RegularPolygon(3), RegularPolygon(4), RegularPolygon(5),
@@ -187,8 +188,8 @@ def main(argv=None) -> int:
                 high.append(r)
                 print(json.dumps(r), file=sys.stderr, flush=True)
         print()
-        print(_table(high, ["case", "phi", "N", "ok", "steps", "seconds", "psi6", "psi6_local",
-                            "error"]))
+        print(_table(high, ["case", "phi", "N", "ok", "steps", "seconds", "cpu_seconds", "psi6",
+                            "psi6_local", "error"]))
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"cases": rows, "highest": high}, f, indent=1)
