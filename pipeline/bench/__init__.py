@@ -98,6 +98,9 @@ def run(ctx: Context, names) -> list[dict]:
         except Exception as exc:  # noqa: BLE001 - a figure must not lose the numbers
             ctx.log(f"  {name}: no PNG ({exc})")
         ctx.log(f"  {name}: {len(got)} rows in {time.perf_counter() - t0:.1f} s")
+        # incremental: a run stopped from outside keeps what it has measured
+        write_csv(ctx.out / "all.csv", rows)
+        write_markdown(ctx.out / "summary.md", rows, ctx.device)
     return rows
 
 

@@ -64,16 +64,18 @@ def bench_penetrable(ctx: Context) -> list[dict]:
         plan, seeds = {"square": [1e-3]}, [1]
     else:
         plan, seeds = {k: [1e-2, 1e-3, 1e-4, 1e-5] for k in shapes}, [1, 2, 3]
+    # every tolerance gets one seed, the headline tolerance three (median)
     # warm-up (imports, caches)
     pl.pack(shapes["square"], 0.3, box=30.0, packing="penetrable", seed=0, tolerance=1e-3,
             backend=ctx.backend)
     out = []
     for name, tols in plan.items():
         for tol in tols:
-            if not ctx.affordable(3.0 * len(seeds)):
+            use = seeds if tol == 1e-5 else seeds[:1]
+            if not ctx.affordable(4.0 * len(use)):
                 continue
             times, errs = [], []
-            for s in seeds:
+            for s in use:
                 t, p = _timed_pack(ctx, lambda s=s, tol=tol, name=name: pl.pack(
                     shapes[name], 0.8, box=100.0, packing="penetrable", seed=s, tolerance=tol,
                     backend=ctx.backend))
@@ -83,7 +85,7 @@ def bench_penetrable(ctx: Context) -> list[dict]:
             out.append(row("boolean-gibbs", f"{name}, tolerance {tol:.0e}",
                            statistics.median(times), max(errs), "max over seeds |phi - 0.8|",
                            "exact union (square) / rigorous 2048-gon bracket (super-ellipse)",
-                           tolerance=tol, seeds=len(seeds), paper_seconds=PAPER_T5[name][tol],
+                           tolerance=tol, seeds=len(use), paper_seconds=PAPER_T5[name][tol],
                            headline=head, target_seconds=ctx.target(5.0, 1.0) if head
                            else math.nan, target_error=tol))
     return out
@@ -156,23 +158,61 @@ def bench_impenetrable(ctx: Context) -> list[dict]:
     return out
 
 
+_LARGE = r"""
+import json, sys, time, numpy as np, pipeline as pl
+backend, N, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+shape = pl.RegularPolygon(4)
+box = (N * shape.area / 0.7) ** 0.5
+pl.pack(shape, 0.3, box=30.0, packing="impenetrable", seed=0, backend=backend)  # warm-up
+t0 = time.perf_counter()
+p = pl.pack(shape, 0.7, box=box, packing="impenetrable", seed=1, backend=backend)
+t = time.perf_counter() - t0
+np.savez(out, x=p.x, y=p.y, angle=p.angle, box=box)
+print(json.dumps({"seconds": t, "steps": int(p.info.get("steps", 0)), "n": p.n_particles}))
+"""
+
+
 def bench_large(ctx: Context) -> list[dict]:
-    """DEM of N = 10^4 squares at phi 0.7 (box 529.6): the scaling case (GPU target 60 s)."""
+    """DEM of N = 10^4 squares at phi 0.7 (box 529.6): the scaling case (GPU target 60 s).
+
+    Runs in its own process with a timeout (the remaining budget), so a slow device cannot
+    overrun the bench; the residual overlap is checked here with shapely.
+    """
+    import json  # noqa: PLC0415
+    import subprocess  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+    import tempfile  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
     pl = _pl()
-    shape = pl.RegularPolygon(4)
     N = 200 if ctx.quick else 10_000
-    phi = 0.7
-    box = math.sqrt(N * shape.area / phi)
-    est = 2.0 if ctx.quick else (60.0 if ctx.gpu else 900.0)
-    if not ctx.affordable(est):
-        return [row("dem-exact", f"squares, phi 0.7, N {N}", math.nan, math.nan, "", "",
-                    note="skipped: not enough budget left")]
-    t, p = _timed_pack(ctx, lambda: pl.pack(shape, phi, box=box, packing="impenetrable",
-                                            seed=1, backend=ctx.backend))
+    limit = 120.0 if ctx.quick else min(ctx.left(), 1800.0)
     head = not ctx.quick and ctx.gpu
-    return [row("dem-exact", f"squares, phi 0.7, N {p.n_particles}, box {box:.1f}", t,
-                max_overlap(p), "max residual overlap / particle area",
-                "shapely intersections of the true shapes", steps=p.info.get("steps", 0),
+    setting = f"squares, phi 0.7, N {N}"
+    if limit < 20.0:
+        return [row("dem-exact", setting, math.nan, math.nan, "", "",
+                    note="skipped: not enough budget left")]
+    root = Path(__file__).resolve().parents[2]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = str(Path(tmp) / "pack.npz")
+        try:
+            proc = subprocess.run([sys.executable, "-c", _LARGE, ctx.backend, str(N), out],
+                                  capture_output=True, text=True, timeout=limit,
+                                  cwd=str(root), env={**__import__("os").environ,
+                                                      "PYTHONPATH": str(root)})
+        except subprocess.TimeoutExpired:
+            return [row("dem-exact", setting, math.nan, math.nan, "", "", headline=head,
+                        target_seconds=60.0 if head else math.nan,
+                        note=f"not finished within the remaining budget ({limit:.0f} s)")]
+        if proc.returncode != 0:
+            raise RuntimeError(proc.stderr.strip()[-400:])
+        info = json.loads(proc.stdout.strip().splitlines()[-1])
+        with np.load(out) as z:
+            p = pl.Packing(pl.RegularPolygon(4), x=z["x"], y=z["y"], angle=z["angle"],
+                           box=float(z["box"]), phi=0.7)
+    return [row("dem-exact", f"{setting}, box {p.box:.1f}", info["seconds"], max_overlap(p),
+                "max residual overlap / particle area",
+                "shapely intersections of the true shapes", steps=info["steps"],
                 headline=head, target_seconds=60.0 if head else math.nan,
                 target_error=0.0 if head else math.nan)]
 

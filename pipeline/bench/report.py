@@ -7,7 +7,7 @@ import csv
 import math
 from pathlib import Path
 
-__all__ = ["write_csv", "write_png", "format_table", "write_markdown", "met"]
+__all__ = ["write_csv", "read_csv", "write_png", "format_table", "write_markdown", "met"]
 
 COLUMNS = ["benchmark", "method", "setting", "seconds", "error", "error_kind", "reference",
            "target_seconds", "target_error", "met", "paper_seconds", "device", "backend",
@@ -129,3 +129,28 @@ def write_markdown(path: Path, rows: list[dict], device: str) -> Path:
             str(r.get("note", "") or "")]) + " |")
     Path(path).write_text("\n".join(out) + "\n")
     return Path(path)
+
+
+def read_csv(path) -> list[dict]:
+    """Rows of an ``all.csv`` back as dicts with floats (for :func:`format_table`)."""
+    out = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            for k in ("seconds", "error", "target_seconds", "target_error", "paper_seconds"):
+                try:
+                    r[k] = float(r[k]) if r.get(k) not in (None, "") else math.nan
+                except ValueError:
+                    r[k] = math.nan
+            r["headline"] = r.get("met") in ("yes", "no")
+            out.append(r)
+    return out
+
+
+if __name__ == "__main__":  # python -m pipeline.bench.report DIR: the tables of a run
+    import sys
+
+    rows = read_csv(Path(sys.argv[1]) / "all.csv")
+    device = rows[0]["device"] if rows else "?"
+    print(format_table(rows, device))
+    print("\ntargets:")
+    print(format_table(rows, device, headline_only=True))
