@@ -26,6 +26,10 @@ __all__ = ["arrayed_points", "inside", "s2_lines", "s3_triangles"]
 
 #: Points per call of the exact point test (bounds its (points, candidates) temporaries).
 CHUNK = 1_000_000
+#: The same on NumPy: the (points, candidates) temporaries of 2^16 points stay in cache,
+#: 1.3-1.7x faster than 10^6 on 2 CPU cores (pipeline bench, s1 points); a GPU wants
+#: large batches (fewer launches), so CuPy keeps CHUNK.
+CPU_CHUNK = 65_536
 
 
 def arrayed_points(xp, rng: np.random.Generator, n: int, box: float):
@@ -47,7 +51,7 @@ def arrayed_points(xp, rng: np.random.Generator, n: int, box: float):
 def inside(xp, pack, px, py, phase: str = "particle"):
     """Indicator of ``phase`` at points (xp bool array), by the exact point-in-union test."""
     hit = points_inside(xp, pack.shape, pack.x, pack.y, pack.angle, pack.box, px, py,
-                        chunk=CHUNK)
+                        chunk=CPU_CHUNK if xp is np else CHUNK)
     return ~hit if phase == "matrix" else hit
 
 
