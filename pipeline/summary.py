@@ -11,10 +11,13 @@ options; replicates pooled) gets one row of :func:`group_table`:
   ``s = N P / box^2`` the interface length per unit area: exact for impenetrable grains, and
   multiplied by the matrix fraction ``1 - phi`` for penetrable ones (a Boolean model's
   expected uncovered perimeter, DESIGN.md "Correctness oracles");
-- ``min_r``, ``min_depth`` (``phi^2 - S2``) of the first trough below ``phi^2`` and
-  ``max_r``, ``max_height`` (``S2 - phi^2``) of the first peak after it: the oscillations of
+- ``min_r``, ``min_depth`` (``phi^2 - S2``) of the first trough and ``max_r``,
+  ``max_height`` (``S2 - phi^2``) of the first peak after it: the oscillations of
   impenetrable packs (paper Figs 7-9); a point counts as an extremum when it is the extreme
-  of the window ``r +- d_eq/2``, so sampling noise on a fine ``r`` grid is not mistaken for one;
+  of the window ``r +- d_eq/2``, so sampling noise on a fine ``r`` grid is not mistaken for one.
+  The trough need not lie below ``phi^2``: a pack with large-scale density fluctuations
+  (impenetrable packs relaxed from Poisson starts keep some) has S2 above ``phi^2`` out to
+  ``r >> d_eq``, and its trough then has a negative depth;
 - ``s3_origin``: mean over theta of S3(0, 0, theta), which must equal phi (paper eq. 24);
 - ``psi6``, ``seconds``, ``seconds_pack``.
 
@@ -78,12 +81,12 @@ def s2_features(r: np.ndarray, s2: np.ndarray, phi: float, d_eq: float) -> dict:
     far = phi * phi
     n = len(r)
     i_min = next((i for i in range(1, n - 1)
-                  if s2[i] < far and s2[i] == s2[max(0, i - k):i + k + 1].min()), None)
+                  if s2[i] == s2[max(0, i - k):i + k + 1].min()), None)
     if i_min is None:
         return out
     out["min_r"], out["min_depth"] = float(r[i_min]), float(far - s2[i_min])
     i_max = next((i for i in range(i_min + 1, n - 1)
-                  if s2[i] > far and s2[i] == s2[max(0, i - k):i + k + 1].max()), None)
+                  if s2[i] == s2[max(0, i - k):i + k + 1].max()), None)
     if i_max is not None:
         out["max_r"], out["max_height"] = float(r[i_max]), float(s2[i_max] - far)
     return out
