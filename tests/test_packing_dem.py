@@ -291,3 +291,20 @@ def test_fig7_superellipse_m2(phi):
 def test_fig10_squares_phi_0_7():
     p = pl.pack(SQUARE, 0.7, box=100.0, packing="impenetrable", seed=10, backend="numpy")
     assert max_pair_overlap(SQUARE, p.x, p.y, p.angle, 100.0) <= 1e-6 * SQUARE.area
+
+
+@pytest.mark.gpu
+@pytest.mark.parametrize("shape", [PENT, SE])
+def test_cupy_dem_is_deterministic_and_overlap_free(cp, shape):
+    kw = dict(box=30.0, packing="impenetrable", seed=5)
+    a = pl.pack(shape, 0.6, backend="cupy", **kw)
+    b = pl.pack(shape, 0.6, backend="cupy", **kw)
+    assert a.info["backend"] == "cupy"
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.angle, b.angle)
+    assert max_pair_overlap(shape, a.x, a.y, a.angle, 30.0) <= 1e-6 * shape.area
+    ai, aj, dx, dy = _random_pairs(np.random.default_rng(0), shape, 300, 2 * shape.circumradius)
+    model = contact_model(shape, ImpenetrableOptions())
+    ref = _exact_overlaps(np, shape, model, ai, aj, dx, dy)
+    got = _exact_overlaps(cp, shape, model, *(cp.asarray(v) for v in (ai, aj, dx, dy)))
+    for r, g in zip(ref, got, strict=True):
+        assert np.abs(r - cp.asnumpy(g)).max() < 1e-9

@@ -191,3 +191,14 @@ def test_table5_case(shape):
         lo, hi = union_bracket(shape, p.x, p.y, p.angle, 100.0, vertices=2048)
         assert 0.8 - 1e-5 <= lo and hi <= 0.8 + 1e-5
     assert p.info["seconds"] < 10.0
+
+
+@pytest.mark.gpu
+def test_cupy_penetrable_matches_numpy(cp):
+    kw = dict(box=30.0, seed=9, tolerance=1e-4)
+    a = pl.pack(SE, 0.6, backend="cupy", **kw)
+    b = pl.pack(SE, 0.6, backend="numpy", **kw)
+    assert a.info["backend"] == "cupy"
+    assert abs(a.phi - 0.6) <= 1e-4
+    # same host random stream; the chain's decisions agree unless round-off flips one
+    assert a.info["n_proposals"] == b.info["n_proposals"]

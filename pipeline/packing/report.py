@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from ..errors import PackingError
+from ..errors import InvalidParameter, PackingError
 from ..order import psi6, psi6_local
 from ..shapes import Disk, RegularPolygon, Shape, SuperEllipse
 from . import pack
@@ -110,29 +110,36 @@ def run_case(label, shape, phi, packing, kw, seed=2022, backend="numpy", check=T
 
 def highest_fraction(shape: Shape, start=0.80, step=0.02, box=100.0, max_steps=20_000,
                      seed=2022, backend="numpy"):
-    """Raise phi by ``step`` from ``start`` until the DEM fails within ``max_steps``.
+    """Raise phi by ``step`` from ``start`` until the DEM fails within ``max_steps`` (or, if
+    ``start`` already fails, lower it until it succeeds).
 
-    Returns the rows of every attempt (``ok`` False for the failing one).
+    Returns the rows of every attempt (``ok`` False for the failing ones).
     """
-    rows = []
-    phi = start
-    while phi < 0.999:
+    def attempt(phi):
         t, c = time.perf_counter(), time.process_time()
         try:
             p = pack(shape, phi, box=box, packing="impenetrable", seed=seed, backend=backend,
                      max_steps=max_steps, patience=max_steps // 4)
-            rows.append({"case": shape.label, "phi": p.phi, "N": p.n_particles, "ok": True,
-                         "steps": p.info["steps"], "seconds": time.perf_counter() - t,
-                         "cpu_seconds": time.process_time() - c,
-                         "psi6": psi6(p), "psi6_local": psi6_local(p)})
-        except PackingError as e:
-            rows.append({"case": shape.label, "phi": phi, "ok": False,
-                         "seconds": time.perf_counter() - t, "error": str(e)[:90]})
+            return {"case": shape.label, "phi": p.phi, "N": p.n_particles, "ok": True,
+                    "steps": p.info["steps"], "seconds": time.perf_counter() - t,
+                    "cpu_seconds": time.process_time() - c, "psi6": psi6(p),
+                    "psi6_local": psi6_local(p), "switch": p.info.get("normal_switch_step")}
+        except (PackingError, InvalidParameter) as e:
+            return {"case": shape.label, "phi": phi, "ok": False,
+                    "seconds": time.perf_counter() - t, "cpu_seconds": time.process_time() - c,
+                    "error": str(e)[:90]}
+
+    rows = []
+    phi = start
+    first = attempt(phi)
+    rows.append(first)
+    direction = 1 if first["ok"] else -1
+    while 0.05 < phi < 0.999:
+        phi = round(phi + direction * step, 10)
+        r = attempt(phi)
+        rows.append(r)
+        if r["ok"] != first["ok"]:
             break
-        except Exception as e:  # an InvalidParameter at the densest-packing limit
-            rows.append({"case": shape.label, "phi": phi, "ok": False, "error": str(e)[:90]})
-            break
-        phi = round(phi + step, 10)
     return rows
 
 
