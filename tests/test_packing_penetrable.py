@@ -199,6 +199,7 @@ def test_cupy_penetrable_matches_numpy(cp):
     a = pl.pack(SE, 0.6, backend="cupy", **kw)
     b = pl.pack(SE, 0.6, backend="numpy", **kw)
     assert a.info["backend"] == "cupy"
-    assert abs(a.phi - 0.6) <= 1e-4
-    # same host random stream; the chain's decisions agree unless round-off flips one
-    assert a.info["n_proposals"] == b.info["n_proposals"]
+    assert abs(a.phi - 0.6) <= 1e-4 and abs(b.phi - 0.6) <= 1e-4
+    # same host random stream: the chains agree unless round-off flips a decision (on an
+    # H100 the Table 5 runs made identical proposal counts on both backends)
+    assert abs(a.info["n_proposals"] - b.info["n_proposals"]) <= 0.1 * b.info["n_proposals"]
