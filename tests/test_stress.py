@@ -312,12 +312,21 @@ def test_identical_seeds_identical_packs(packing):
 
 # ----------------------------------------------------------------------------- memory
 _PEAK = r"""
-import json, resource, sys
+import json, sys
+
+def hwm():
+    # peak RSS of this process image: VmHWM (ru_maxrss would include the parent's RSS at
+    # fork, which Linux carries across execve)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 from pipeline.study import load_study
 from pipeline.tasks import run_case
 study = load_study(sys.argv[1])
 out = run_case(study.cases[0], "numpy")
-print(json.dumps({"rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+print(json.dumps({"rss": hwm(),
                   "seconds": out["seconds"]}))
 """
 

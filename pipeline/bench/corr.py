@@ -255,6 +255,17 @@ def bench_porespy(ctx: Context) -> list[dict]:
         out.append(row("ours (fft + ring average)", setting, t_o, np.abs(v_o - exact).max(),
                        kind, src))
         out.append(row(f"porespy {porespy.__version__} (host CPU)", setting, t_p,
-                       np.abs(v_p - exact).max(), kind, src))
+                       np.abs(v_p - exact).max(), kind, src,
+                       note="non-periodic estimator (zero padding) on the periodic image"))
+        if res == 32 and not ctx.quick:
+            # PoreSpy does not know the image is periodic; a 3 x 3 tiling makes the
+            # wrap-around pairs visible to its non-periodic estimator (fairer to it)
+            tiled = np.tile(img, (3, 3))
+            t_t, tt, _ = timed(ctx, lambda tiled=tiled, h=h, edges=edges: two_point_correlation(
+                tiled, voxel_size=h, bins=edges), 1)
+            v_t = np.asarray(getattr(tt, "probability_scaled", tt.probability), dtype=float)
+            out.append(row(f"porespy {porespy.__version__} (host CPU)",
+                           f"{setting}, tiled 3 x 3", t_t, np.abs(v_t - exact).max(), kind,
+                           src, note="the periodic image tiled 3 x 3"))
     return out
 

@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from ..errors import PackingError
 from .common import Context, repeats_for, row, timed
 
 __all__ = ["bench_penetrable", "bench_impenetrable", "bench_overlap", "bench_large",
@@ -76,11 +77,17 @@ def bench_penetrable(ctx: Context) -> list[dict]:
                 continue
             times, errs = [], []
             for s in use:
-                t, p = _timed_pack(ctx, lambda s=s, tol=tol, name=name: pl.pack(
-                    shapes[name], 0.8, box=100.0, packing="penetrable", seed=s, tolerance=tol,
-                    backend=ctx.backend))
+                try:
+                    t, p = _timed_pack(ctx, lambda s=s, tol=tol, name=name: pl.pack(
+                        shapes[name], 0.8, box=100.0, packing="penetrable", seed=s,
+                        tolerance=tol, backend=ctx.backend))
+                except PackingError:              # loud, not wrong: a miss of the target
+                    errs.append(math.inf)
+                    continue
                 times.append(t)
                 errs.append(fraction_error(p, 0.8))
+            if not times:
+                times = [math.nan]
             head = tol == 1e-5
             out.append(row("boolean-gibbs", f"{name}, tolerance {tol:.0e}",
                            statistics.median(times), max(errs), "max over seeds |phi - 0.8|",
@@ -88,6 +95,19 @@ def bench_penetrable(ctx: Context) -> list[dict]:
                            tolerance=tol, seeds=len(use), paper_seconds=PAPER_T5[name][tol],
                            headline=head, target_seconds=ctx.target(5.0, 1.0) if head
                            else math.nan, target_error=tol))
+            if ctx.gpu and head:
+                # the chain is latency-bound (one particle per move): the same run with
+                # the host's NumPy, for the choice of backend per packer
+                times = []
+                for s in use:
+                    t, p = _timed_pack(ctx, lambda s=s, tol=tol, name=name: pl.pack(
+                        shapes[name], 0.8, box=100.0, packing="penetrable", seed=s,
+                        tolerance=tol, backend="numpy"))
+                    times.append(t)
+                out.append(row("boolean-gibbs (host numpy)", f"{name}, tolerance {tol:.0e}",
+                               statistics.median(times), fraction_error(p, 0.8),
+                               "max over seeds |phi - 0.8|", "as above", tolerance=tol,
+                               note="the GPU machine's CPU, for comparison"))
     return out
 
 
@@ -138,23 +158,45 @@ def bench_impenetrable(ctx: Context) -> list[dict]:
             est = (4.0 if method == "exact" else 30.0) * len(seeds)
             if not ctx.affordable(est):
                 continue
-            times, errs, steps = [], [], []
+            times, errs, steps, failed = [], [], [], []
             for s in seeds:
-                t, p = _timed_pack(ctx, lambda s=s, opts=opts, name=name: pl.pack(
-                    shapes[name], phi, box=box, packing="impenetrable", seed=s,
-                    backend=ctx.backend, **opts))
+                try:
+                    t, p = _timed_pack(ctx, lambda s=s, opts=opts, name=name: pl.pack(
+                        shapes[name], phi, box=box, packing="impenetrable", seed=s,
+                        backend=ctx.backend, **opts))
+                except PackingError as exc:       # loud, not wrong: count it as a miss
+                    failed.append(f"seed {s}: {exc}")
+                    continue
                 times.append(t)
                 errs.append(max_overlap(p))
                 steps.append(p.info.get("steps", 0))
             head = method == "exact" and not ctx.quick
-            setting = f"{name}, phi {phi:g}, N {p.n_particles}, overlap {method}" + (
+            N = int(round(phi * box**2 / shapes[name].area))
+            setting = f"{name}, phi {phi:g}, N {N}, overlap {method}" + (
                 f" ({opts['sample_points']} points/pair)" if method == "sampled" else "")
-            out.append(row(f"dem-{method}", setting, statistics.median(times), max(errs),
-                           "max residual overlap / particle area",
+            note = (f"{len(failed)} of {len(seeds)} seeds raised PackingError: "
+                    + "; ".join(f[:160] for f in failed)) if failed else ""
+            out.append(row(f"dem-{method}", setting,
+                           statistics.median(times) if times else math.nan,
+                           math.inf if failed else max(errs),
+                           "max residual overlap / particle area (inf: a seed failed)",
                            "shapely intersections of the true shapes (circumscribed "
-                           "512-gons for curves)", steps=int(statistics.median(steps)),
-                           headline=head, target_seconds=ctx.target(30.0, 2.0) if head
-                           else math.nan, target_error=0.0 if head else math.nan))
+                           "512-gons for curves)",
+                           steps=int(statistics.median(steps)) if steps else 0,
+                           seeds_ok=len(times), headline=head,
+                           target_seconds=ctx.target(30.0, 2.0) if head else math.nan,
+                           target_error=0.0 if head else math.nan, note=note))
+            if ctx.gpu and head:
+                try:
+                    t, p = _timed_pack(ctx, lambda name=name: pl.pack(
+                        shapes[name], phi, box=box, packing="impenetrable", seed=seeds[0],
+                        backend="numpy"))
+                    err = max_overlap(p)
+                except PackingError:
+                    t, err = math.nan, math.inf
+                out.append(row("dem-exact (host numpy)", setting + ", seed 1", t, err,
+                               "max residual overlap / particle area", "as above",
+                               note="the GPU machine's CPU, for comparison"))
     return out
 
 

@@ -119,7 +119,16 @@ def _n_cases(path: Path) -> int:
 
 
 _MEMORY_SNIPPET = r"""
-import json, resource, sys
+import json, sys
+
+def hwm():
+    # peak RSS of this process image: VmHWM (ru_maxrss would include the parent's RSS at
+    # fork, which Linux carries across execve)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 from pipeline.study import load_study
 from pipeline.tasks import run_case
 from pipeline.backend import get_namespace
@@ -137,7 +146,7 @@ if xp.__name__.startswith("cupy"):
 else:
     total = 0
 print(json.dumps({"key": case.key, "seconds": out["seconds"],
-                  "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+                  "rss": hwm(),
                   "gpu_pool": gpu, "gpu_total": total}))
 """
 
@@ -152,8 +161,8 @@ def _machine_memory() -> float:
 def bench_memory(ctx: Context) -> list[dict]:
     """Peak memory of the largest cases of the shipped studies (own process per case).
 
-    Host: peak resident set size (``ru_maxrss``); GPU: bytes held by CuPy's memory pool
-    after the case (the pool keeps freed blocks, so it is the high-water mark of the pool).
+    Host: peak resident set size of the case's own process (``VmHWM``); GPU: bytes held by
+    CuPy's memory pool after the case (the pool keeps freed blocks: its high-water mark).
     """
     cases = [("three_point", ""), ("fraction", "")]
     if ctx.quick:
@@ -181,6 +190,6 @@ def bench_memory(ctx: Context) -> list[dict]:
                      f"{info['gpu_total'] / 2**30:.0f} GiB")
             frac = max(frac, info["gpu_pool"] / max(info["gpu_total"], 1))
         out.append(row("run_case", f"{name}: largest case {info['key']}", info["seconds"],
-                       frac, "peak memory / device memory", "ru_maxrss, CuPy pool",
+                       frac, "peak memory / device memory", "VmHWM, CuPy pool",
                        note=note, rss_bytes=info["rss"], gpu_pool_bytes=info["gpu_pool"]))
     return out
