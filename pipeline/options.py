@@ -94,7 +94,11 @@ class ImpenetrableOptions:
         Normal and tangential viscous damping (force per velocity, eqs. 7 and 9); None:
         ``damping`` times the critical damping ``2 sqrt(k_n m / 2)`` and half of gamma_n.
     damping : float
-        Normal damping ratio used when ``gamma_n`` is None.
+        Normal damping ratio used when ``gamma_n`` is None. Kept low (0.05) on purpose:
+        with strong damping the relaxation freezes each Poisson cluster of the overlapping
+        start where it forms, and the pack keeps a large-scale density excess (at phi 0.5,
+        S2 stays ~0.02 above phi^2 out to r = 5 d_eq at damping 0.6; ~0.001 at 0.05, the
+        level of a penetrable pack), at about twice the steps.
     mu : float
         Coulomb friction coefficient.
     dt : float or None
@@ -135,7 +139,7 @@ class ImpenetrableOptions:
     k_t: float = 5.0e3
     gamma_n: float | None = None
     gamma_t: float | None = None
-    damping: float = 0.6
+    damping: float = 0.05
     mu: float = 0.3
     dt: float | None = None
     dt_fraction: float = 0.06

@@ -80,9 +80,11 @@ def test_dense_small_pack_reaches_phi_0_8(shape):
 
 @pytest.mark.parametrize("normal", ["centres", "area"])
 def test_both_normals_pack_elongated_ellipses(normal):
+    # damping 0.6: with the default low damping (0.05) the paper's centre-line normal jams
+    # elongated ellipses at phi 0.5 (that is what normal="auto" switches away from)
     box, shape = 40.0, pl.SuperEllipse(3.0, 1.0)
     p = pl.pack(shape, 0.5, box=box, packing="impenetrable", seed=4, normal=normal,
-                max_steps=50_000)
+                max_steps=50_000, damping=0.6)
     assert p.info["normal"] == normal and p.info["normal_switch_step"] is None
     assert max_pair_overlap(shape, p.x, p.y, p.angle, box) <= 1e-6 * shape.area
 
