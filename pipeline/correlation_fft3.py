@@ -44,8 +44,26 @@ from .correlation import (
     interpolate,
     ring_average,
 )
+from .raster import coverage
 
 __all__ = ["s3_fft"]
+
+
+def _shifted_images(xp, pack, n: int, phase: str, dxs, dys):
+    """float64 indicators (B, n, n) of the configuration shifted by each ``(dxs[k], dys[k])``.
+
+    The same images as ``_phase_image`` one by one (identical arithmetic per particle), in
+    one stacked raster pass: on a GPU ~180 array operations per batch instead of per image.
+    """
+    B, N = len(dxs), pack.n_particles
+    x = (pack.x[None, :] + np.asarray(dxs, dtype=np.float64)[:, None]).reshape(-1)
+    y = (pack.y[None, :] + np.asarray(dys, dtype=np.float64)[:, None]).reshape(-1)
+    angle = np.broadcast_to(pack.angle, (B, N)).reshape(-1)
+    layer = np.repeat(np.arange(B), N)
+    img = coverage(xp, pack.shape, x, y, angle, pack.box, n, layer=layer, layers=B) > 0
+    if phase == "matrix":
+        img = ~img
+    return img.astype(xp.float64)
 
 
 def s3_fft(xp, pack, n: int, r1: np.ndarray, r2: np.ndarray, theta_deg: np.ndarray,
@@ -95,8 +113,9 @@ def s3_fft(xp, pack, n: int, r1: np.ndarray, r2: np.ndarray, theta_deg: np.ndarr
         acc = xp.zeros(nb * nt, dtype=xp.float64)
         for k0 in range(0, n_orientations, batch):
             psi = psi_all[k0 : k0 + batch]
-            T = xp.stack([img * _phase_image(xp, pack, n, phase, ox - a * math.cos(p),
-                                             oy - a * math.sin(p)) for p in psi])
+            T = img[None] * _shifted_images(xp, pack, n, phase,
+                                            [ox - a * math.cos(p) for p in psi],
+                                            [oy - a * math.sin(p) for p in psi])
             U = cross_correlation(xp, T, F_img)                              # (B, n, n)
             c = cone_slope(xp, U)[:, None]                                   # (B, 1)
             # third vertex C relative to the lattice vertex, in pixels: (B, nb*nt)

@@ -73,7 +73,8 @@ def _row_chords(xp, shape: Shape, x, y, angle, box: float, n_rows: int, dtype):
     return rows, lo, hi
 
 
-def coverage(xp, shape: Shape, x, y, angle, box: float, n: int, dtype=np.float64, chunk=None):
+def coverage(xp, shape: Shape, x, y, angle, box: float, n: int, dtype=np.float64, chunk=None,
+             layer=None, layers: int = 1):
     """Number of particles covering each pixel centre of the periodic ``n x n`` grid.
 
     Pixel ``[j, i]`` (row j along y, column i along x) has its centre at
@@ -94,10 +95,16 @@ def coverage(xp, shape: Shape, x, y, angle, box: float, n: int, dtype=np.float64
     chunk : int, optional
         Particles per batch (bounds the (chunk, K) temporaries); default all at once up to
         ~4 M rows.
+    layer : int array_like (N,), optional
+        Raster a stack: particle k goes into image ``layer[k]`` of ``layers`` independent
+        images (one pass for several configurations, e.g. the shifted copies of S3: on a GPU
+        one launch sequence instead of one per image).
+    layers : int
+        Number of images of the stack (with ``layer``).
 
     Returns
     -------
-    int32 array (n, n), in the namespace ``xp``.
+    int32 array (n, n), or (layers, n, n) with ``layer``, in the namespace ``xp``.
     """
     x = np.asarray(x, dtype=np.float64).reshape(-1)
     N = x.shape[0]
@@ -108,7 +115,14 @@ def coverage(xp, shape: Shape, x, y, angle, box: float, n: int, dtype=np.float64
     if chunk is None:
         chunk = max(1, 4_000_000 // K)
     width = n + 1  # one spare column takes the "-1 after the last pixel"
-    diff = xp.zeros(n * width, dtype=xp.int64)
+    stack = layer is not None
+    if stack:
+        layer = np.asarray(layer, dtype=np.int64).reshape(-1)
+        layers = int(layers)
+    else:
+        layers = 1
+    size = layers * n * width
+    diff = xp.zeros(size, dtype=xp.int64)
     for start in range(0, N, chunk):
         sl = slice(start, start + chunk)
         rows, lo, hi = _row_chords(xp, shape, x[sl], y[sl], angle[sl], box, n, dtype)
@@ -121,15 +135,18 @@ def coverage(xp, shape: Shape, x, y, angle, box: float, n: int, dtype=np.float64
         keep = length > 0
         a = ((xi.astype(xp.int64)[:, None] + first) % n)[keep]
         L = length[keep]
+        if stack:  # image k occupies [k n width, (k + 1) n width) of the difference array
+            rows = rows + xp.asarray(layer[sl] * n)[:, None]
         r = rows[keep] * width
         end = a + L
         wrap = end > n
         plus = xp.concatenate([r + a, r[wrap]])  # +1 at a (and at 0)
         minus = xp.concatenate([r + xp.minimum(end, n), r[wrap] + (end[wrap] - n)])
-        size = n * width
         diff += xp.bincount(plus, minlength=size)[:size]
         diff -= xp.bincount(minus, minlength=size)[:size]
-    cov = xp.cumsum(diff.reshape(n, width), axis=1)[:, :n]
+    cov = xp.cumsum(diff.reshape(layers * n, width), axis=1)[:, :n]
+    if stack:
+        cov = cov.reshape(layers, n, n)
     return cov.astype(xp.int32)
 
 
