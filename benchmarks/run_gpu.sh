@@ -32,8 +32,10 @@ print("cupy", cupy.__version__, "numpy", numpy.__version__,
 PY
 
 # 1. the GPU run (device named in every row)
+# order: the headline kernels first, the whole-study run before the long single packs
+ORDER=s1,s2,s3,overlap,penetrable,impenetrable,studies,large,memory,porespy
 timeout $((BUDGET + 90)) $PY -m pipeline bench --backend cupy --out "$DEST" \
-  --max-seconds "$BUDGET" 2>&1 | tee "$DEST/bench.log"
+  --max-seconds "$BUDGET" --only "$ORDER" 2>&1 | tee "$DEST/bench.log"
 rc=${PIPESTATUS[0]}
 
 # 2. profiles of the GPU headline rows that missed their target (top functions by time)

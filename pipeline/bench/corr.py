@@ -126,7 +126,7 @@ def bench_s2(ctx: Context) -> list[dict]:
     else:
         settings = [(16, 1), (24, 1), (32, 1), (48, 1), (64, 1), (96, 1), (128, 1), (32, 2),
                     (48, 2), (64, 4)]
-        lines = [10_000, 100_000, 1_000_000] + ([10_000_000] if ctx.gpu else [])
+        lines = [10_000, 100_000, 1_000_000]
     rows = _s2_rows(ctx, pl, pack, r, exact, "pentagons phi 0.5", settings, lines, (48, 1), src)
     if not ctx.quick:
         sq = load("square_phi07")

@@ -37,18 +37,27 @@ def _run_cli(args, timeout):
     return time.perf_counter() - t0, proc
 
 
-def _subset_yaml(src: Path, dst: Path) -> int:
-    """A smaller study: one replicate, every other fraction (returns nothing useful)."""
+def _subset_yaml(src: Path, dst: Path) -> None:
+    """A smaller study of the same kinds of cases: one replicate, every other fraction and
+    every other value of each swept shape parameter (ends kept)."""
     import yaml  # noqa: PLC0415
+
+    def thin(v):
+        if isinstance(v, list) and len(v) > 2:
+            keep = v[::2]
+            return keep if keep[-1] == v[-1] else [*keep, v[-1]]
+        return v
 
     doc = yaml.safe_load(src.read_text())
     doc["replicates"] = 1
-    phi = doc.get("phi")
-    if isinstance(phi, list) and len(phi) > 2:
-        doc["phi"] = phi[::2]
+    doc["phi"] = thin(doc.get("phi"))
+    for entry in doc.get("shapes", []):
+        for params in entry.values():
+            if isinstance(params, dict):
+                for k in params:
+                    params[k] = thin(params[k])
     doc["study"] = doc["study"] + "_subset"
     dst.write_text(yaml.safe_dump(doc))
-    return 0
 
 
 def _count(store: str) -> tuple[int, int]:
