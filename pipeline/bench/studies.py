@@ -111,7 +111,8 @@ def bench_studies(ctx: Context) -> list[dict]:
                            target_error=0.0, note=note, cases_done=done))
     tot = [x for x in out if x.get("headline")]
     if len(tot) == len(STUDIES):
-        out.append(row("pipeline run", "fraction + shape studies (all 100 cases)",
+        n_all = sum(int(x["setting"].split("(")[1].split()[0]) for x in tot)
+        out.append(row("pipeline run", f"fraction + shape studies (all {n_all} cases)",
                        sum(x["seconds"] for x in tot), max(x["error"] for x in tot),
                        "failed fraction of cases", "store status", headline=True,
                        target_seconds=ctx.target(3600.0, 600.0), target_error=0.0,
