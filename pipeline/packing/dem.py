@@ -260,7 +260,8 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
             "(see pipeline.packing.limits)")
     model = contact_model(shape, opts)
     if 2.0 * model.radius + opts.skin >= 0.5 * box:
-        raise InvalidParameter("box", box, "must exceed four particle diameters for the DEM")
+        raise InvalidParameter("box", box, f"must exceed {2 * (2 * model.radius + opts.skin):.4g}"
+                               " (twice the contact cutoff plus skin) for the DEM")
     u = rng.random((N, 3))
     x = xp.asarray(u[:, 0] * box)
     y = xp.asarray(u[:, 1] * box)
