@@ -429,7 +429,8 @@ def _forces(xp, m: ContactModel, i, j, dx, dy, S, cx, cy, nvx, nvy, vx, vy, om, 
     Fy = fn * ny + k * fty
     ti = rix * Fy - riy * Fx               # R_c,i x F on i
     tj = -(rjx * Fy - rjy * Fx)            # R_c,j x (-F) on j
-    fx = xp.bincount(i, weights=Fx, minlength=N) - xp.bincount(j, weights=Fx, minlength=N)
-    fy = xp.bincount(i, weights=Fy, minlength=N) - xp.bincount(j, weights=Fy, minlength=N)
-    tq = xp.bincount(i, weights=ti, minlength=N) + xp.bincount(j, weights=tj, minlength=N)
-    return fx, fy, tq
+    # one scatter-add for the three sums (a bincount costs a device sync on CuPy)
+    ids = xp.concatenate([i, j, i + N, j + N, i + 2 * N, j + 2 * N])
+    w = xp.concatenate([Fx, -Fx, Fy, -Fy, ti, tj])
+    out = xp.bincount(ids, weights=w, minlength=3 * N)
+    return out[:N], out[N:2 * N], out[2 * N:3 * N]
