@@ -291,9 +291,21 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
             "normal_switch_step": None}
     while True:
         # --- broad phase: Verlet list ----------------------------------------------------
-        if ref_x is None or float(xp.maximum(
-                xp.abs(min_image(xp, x - ref_x, box)), xp.abs(min_image(xp, y - ref_y, box))
-        ).max()) > 0.5 * skin / math.sqrt(2.0):
+        # largest move since the list was built (the "+ 0 * max|omega|" makes a non-finite
+        # spin show up in the same device sync)
+        disp = 0.0 if ref_x is None else float(xp.maximum(
+            xp.abs(min_image(xp, x - ref_x, box)), xp.abs(min_image(xp, y - ref_y, box))
+        ).max() + xp.abs(om).max() * 0.0)
+        if not math.isfinite(disp) or disp > 0.5 * skin + model.radius:
+            # a move of more than a particle radius within one list period (a list lasts
+            # while moves stay below skin / 2): the explicit integration is unstable
+            err = PackingError(
+                f"impenetrable DEM diverged at step {step} (a particle moved {disp:.3g} in "
+                f"one step, or the state is non-finite): the time step dt = {dt:.3g} is "
+                "beyond the stability limit; lower dt or dt_fraction")
+            err.poses, err.steps = None, step
+            raise err
+        if ref_x is None or disp > 0.5 * skin / math.sqrt(2.0):
             pi_, pj_, _, _ = neighbor_pairs(xp, x, y, box, list_cut)
             ref_x, ref_y = x.copy(), y.copy()
             info["list_builds"] += 1
