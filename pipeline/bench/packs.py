@@ -153,13 +153,17 @@ def bench_impenetrable(ctx: Context) -> list[dict]:
     for name, methods in plan.items():
         for method in methods:
             opts = {"overlap": method}
+            use = seeds
             if method == "sampled":
-                opts["sample_points"] = 10_000 if ctx.gpu else 1_000
-            est = (4.0 if method == "exact" else 30.0) * len(seeds)
+                # the paper's sampled overlap: one seed, a bounded step budget (its noisy
+                # areas can stall the relaxation, which then costs the whole budget)
+                opts.update(sample_points=10_000 if ctx.gpu else 1_000, max_steps=3000)
+                use = seeds[:1]
+            est = (4.0 if method == "exact" else 60.0) * len(use)
             if not ctx.affordable(est):
                 continue
             times, errs, steps, failed = [], [], [], []
-            for s in seeds:
+            for s in use:
                 try:
                     t, p = _timed_pack(ctx, lambda s=s, opts=opts, name=name: pl.pack(
                         shapes[name], phi, box=box, packing="impenetrable", seed=s,
@@ -174,7 +178,7 @@ def bench_impenetrable(ctx: Context) -> list[dict]:
             N = int(round(phi * box**2 / shapes[name].area))
             setting = f"{name}, phi {phi:g}, N {N}, overlap {method}" + (
                 f" ({opts['sample_points']} points/pair)" if method == "sampled" else "")
-            note = (f"{len(failed)} of {len(seeds)} seeds raised PackingError: "
+            note = (f"{len(failed)} of {len(use)} seeds raised PackingError: "
                     + "; ".join(f[:160] for f in failed)) if failed else ""
             out.append(row(f"dem-{method}", setting,
                            statistics.median(times) if times else math.nan,

@@ -46,6 +46,19 @@ def write_csv(path: Path, rows: list[dict]) -> Path:
     return path
 
 
+def _series(r: dict) -> str:
+    """Plot series of a row: the method, the configuration (text before ':') and the
+    variant (offset means, tiling), so that one line joins comparable settings only."""
+    key = r["method"]
+    setting = str(r.get("setting", ""))
+    if ":" in setting:
+        key += f" ({setting.split(':')[0]})"
+    for word in ("offset", "tiled", "gon contact"):
+        if word in setting:
+            key += f", {word}"
+    return key
+
+
 def write_png(path: Path, name: str, rows: list[dict], device: str) -> Path | None:
     """Run time against error, log-log, one series per method; targets as dashed lines."""
     try:
@@ -61,12 +74,11 @@ def write_png(path: Path, name: str, rows: list[dict], device: str) -> Path | No
         return None
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     floor = 1e-12
-    methods = []
+    series = {}
     for r in pts:
-        if r["method"] not in methods:
-            methods.append(r["method"])
-    for m in methods:
-        sel = [r for r in pts if r["method"] == m]
+        series.setdefault(_series(r), []).append(r)
+    for m, sel in series.items():
+        sel = sorted(sel, key=lambda r: r["seconds"])
         xs = [max(r["error"], floor) for r in sel]
         ys = [r["seconds"] for r in sel]
         style = "x--" if "extrapolated" in m else "o-"
