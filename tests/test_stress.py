@@ -283,10 +283,6 @@ def test_dem_time_step_at_the_stability_limit():
                 dt_fraction=0.5)
 
 
-@pytest.mark.xfail(strict=False, reason="pipeline/packing/dem.py: an explicit dt of one "
-                   "contact period or more blows the state up to NaN; the NaN state has no "
-                   "contact pairs, so it is reported only at max_steps, as '0 pairs still "
-                   "overlap' (reported to the DEM owner)")
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 @pytest.mark.parametrize("periods", [1.0, 10.0])
 def test_dem_blow_up_is_reported_as_a_time_step_problem(periods):
