@@ -10,38 +10,38 @@ cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 DEST=${OUT:-.}/bench_gpu
 BUDGET=${BENCH_SECONDS:-360}
+BACKEND=${BACKEND:-cupy}          # BACKEND=numpy: the same run on the host CPU (baseline)
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 mkdir -p "$DEST"
 
-# pure-Python dependencies the device image may lack, offline from the carried wheels
-need=""
-for m in shapely dask distributed xarray zarr tqdm yaml matplotlib; do
-  $PY -c "import $m" 2>/dev/null || need="$need $m"
-done
-if [ -n "$need" ] && [ -d .whl ]; then
-  echo "installing from .whl:$need"
-  pkgs=$(echo "$need" | sed 's/yaml/pyyaml/')
-  $PY -m pip install -q --no-index --find-links .whl $pkgs 2>/dev/null \
-    || $PY -m pip install -q --no-index --find-links .whl --break-system-packages $pkgs \
-    || echo "warning: could not install$need (benchmarks needing them will say so)"
+# pure-Python dependencies the device image may lack: the carried wheels, installed offline
+# into /tmp/site as benchmarks/device_studies.sh does (skipped when everything imports)
+[ -d /tmp/site ] && export PYTHONPATH="/tmp/site:$PYTHONPATH"
+if ! $PY -c "import shapely, dask, distributed, xarray, zarr, tqdm, yaml" 2>/dev/null \
+   && [ -d .whl ]; then
+  echo "installing the carried wheels into /tmp/site"
+  $PY -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+    --target /tmp/site .whl/*.whl || echo "warning: offline install failed"
+  export PYTHONPATH="/tmp/site:$PYTHONPATH"
 fi
-$PY - <<'PY'
+$PY - <<'PY' || echo "warning: CuPy does not see a GPU"
 import cupy, numpy
 print("cupy", cupy.__version__, "numpy", numpy.__version__,
       cupy.cuda.runtime.getDeviceProperties(0)["name"])
 PY
 
 # 1. the GPU run (device named in every row)
-# order: the headline kernels first, the whole-study run before the long single packs
-ORDER=s1,s2,s3,overlap,penetrable,impenetrable,studies,large,memory,porespy
-timeout $((BUDGET + 90)) $PY -m pipeline bench --backend cupy --out "$DEST" \
+# order: the headline kernels first; the whole studies last (benchmarks/device_studies.sh
+# also times them in full)
+ORDER=s1,s2,s3,penetrable,impenetrable,large,overlap,memory,studies,porespy
+timeout $((BUDGET + 90)) $PY -m pipeline bench --backend "$BACKEND" --out "$DEST" \
   --max-seconds "$BUDGET" --only "$ORDER" 2>&1 | tee "$DEST/bench.log"
 rc=${PIPESTATUS[0]}
 
 # 2. profiles of the GPU headline rows that missed their target (top functions by time)
-$PY - "$DEST" <<'PY' 2>&1 | tail -n 60 | tee "$DEST/profiles.txt"
+$PY - "$DEST" "$BACKEND" <<'PY' 2>&1 | tail -n 60 | tee "$DEST/profiles.txt"
 import csv, sys, cProfile, pstats, io
-dest = sys.argv[1]
+dest, backend = sys.argv[1], sys.argv[2]
 rows = list(csv.DictReader(open(f"{dest}/all.csv")))
 missed = [r for r in rows if r["met"] == "no"]
 print(f"{len(missed)} GPU target(s) missed:", ", ".join(f"{r['benchmark']}: {r['setting']}"
@@ -51,18 +51,21 @@ import pipeline as pl
 from pipeline.bench.reference import load, packing
 p = packing(load("pentagon_phi05"))
 r = load("pentagon_phi05")["r"]
-jobs = {"s1": lambda: pl.s1(p, "rows", resolution=158.1, backend="cupy"),
-        "s2": lambda: pl.s2(p, r, resolution=48, backend="cupy")}
+jobs = {"s1": lambda: pl.s1(p, "rows", resolution=158.1, backend=backend),
+        "s2": lambda: pl.s2(p, r, resolution=48, backend=backend),
+        "penetrable": lambda: pl.pack(pl.RegularPolygon(4), 0.8, packing="penetrable",
+                                      seed=1, tolerance=1e-5, backend=backend)}
 for name, fn in jobs.items():
     if not any(m["benchmark"] == name for m in missed):
         continue
     fn()
+    reps = 1 if name == "penetrable" else 20
     pr = cProfile.Profile(); pr.enable()
-    for _ in range(20):
+    for _ in range(reps):
         fn()
     pr.disable()
     s = io.StringIO(); pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(12)
-    print(f"--- profile of {name} (20 calls) ---"); print(s.getvalue()[-2500:])
+    print(f"--- profile of {name} ({reps} calls) ---"); print(s.getvalue()[-2500:])
 PY
 echo
 echo "=== GPU benchmark (full table in $DEST/summary.md, CSV/PNG per benchmark) ==="

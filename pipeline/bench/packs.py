@@ -64,7 +64,8 @@ def bench_penetrable(ctx: Context) -> list[dict]:
     if ctx.quick:
         plan, seeds = {"square": [1e-3]}, [1]
     else:
-        plan, seeds = {k: [1e-2, 1e-3, 1e-4, 1e-5] for k in shapes}, [1, 2, 3]
+        tols = [1e-3, 1e-5] if ctx.gpu else [1e-2, 1e-3, 1e-4, 1e-5]
+        plan, seeds = {k: tols for k in shapes}, [1, 2, 3]
     # every tolerance gets one seed, the headline tolerance three (median)
     # warm-up (imports, caches)
     pl.pack(shapes["square"], 0.3, box=30.0, packing="penetrable", seed=0, tolerance=1e-3,
@@ -143,64 +144,65 @@ def bench_impenetrable(ctx: Context) -> list[dict]:
     shapes = {"pentagon": pl.RegularPolygon(5),
               "superellipse k1.5 m1.5": pl.SuperEllipse(kappa=1.5, m=1.5)}
     if ctx.quick:
-        plan, seeds, phi, box = {"pentagon": ["exact"]}, [1], 0.5, 40.0
+        plan, seeds, phi, box = [("pentagon", "exact")], [1], 0.5, 40.0
     else:
-        plan = {"pentagon": ["exact", "sampled"], "superellipse k1.5 m1.5": ["exact"]}
+        # the paper's sampled overlap last: it is the slowest and is not a target
+        plan = [("pentagon", "exact"), ("superellipse k1.5 m1.5", "exact"),
+                ("pentagon", "sampled")]
         seeds, phi, box = [1, 2, 3], 0.8, 100.0
     pl.pack(shapes["pentagon"], 0.3, box=30.0, packing="impenetrable", seed=0,
             backend=ctx.backend)                                    # warm-up
     out = []
-    for name, methods in plan.items():
-        for method in methods:
-            opts = {"overlap": method}
-            use = seeds
-            if method == "sampled":
-                # the paper's sampled overlap: one seed, a bounded step budget (its noisy
-                # areas can stall the relaxation, which then costs the whole budget)
-                opts.update(sample_points=10_000 if ctx.gpu else 1_000, max_steps=3000)
-                use = seeds[:1]
-            est = (4.0 if method == "exact" else 60.0) * len(use)
-            if not ctx.affordable(est):
+    for name, method in plan:
+        opts = {"overlap": method}
+        use = seeds
+        if method == "sampled":
+            # the paper's sampled overlap: one seed, a bounded step budget (its noisy
+            # areas can stall the relaxation, which then costs the whole budget)
+            opts.update(sample_points=10_000 if ctx.gpu else 1_000, max_steps=3000)
+            use = seeds[:1]
+        est = (4.0 if method == "exact" else 60.0) * len(use)
+        if not ctx.affordable(est):
+            continue
+        times, errs, steps, failed = [], [], [], []
+        for s in use:
+            try:
+                t, p = _timed_pack(ctx, lambda s=s, opts=opts, name=name: pl.pack(
+                    shapes[name], phi, box=box, packing="impenetrable", seed=s,
+                    backend=ctx.backend, **opts))
+            except PackingError as exc:       # loud, not wrong: count it as a miss
+                failed.append(f"seed {s}: {exc}")
                 continue
-            times, errs, steps, failed = [], [], [], []
-            for s in use:
-                try:
-                    t, p = _timed_pack(ctx, lambda s=s, opts=opts, name=name: pl.pack(
-                        shapes[name], phi, box=box, packing="impenetrable", seed=s,
-                        backend=ctx.backend, **opts))
-                except PackingError as exc:       # loud, not wrong: count it as a miss
-                    failed.append(f"seed {s}: {exc}")
-                    continue
-                times.append(t)
-                errs.append(max_overlap(p))
-                steps.append(p.info.get("steps", 0))
-            head = method == "exact" and not ctx.quick
-            N = int(round(phi * box**2 / shapes[name].area))
-            setting = f"{name}, phi {phi:g}, N {N}, overlap {method}" + (
-                f" ({opts['sample_points']} points/pair)" if method == "sampled" else "")
-            note = (f"{len(failed)} of {len(use)} seeds raised PackingError: "
-                    + "; ".join(f[:160] for f in failed)) if failed else ""
-            out.append(row(f"dem-{method}", setting,
-                           statistics.median(times) if times else math.nan,
-                           math.inf if failed else max(errs),
-                           "max residual overlap / particle area (inf: a seed failed)",
-                           "shapely intersections of the true shapes (circumscribed "
-                           "512-gons for curves)",
-                           steps=int(statistics.median(steps)) if steps else 0,
-                           seeds_ok=len(times), headline=head,
-                           target_seconds=ctx.target(30.0, 2.0) if head else math.nan,
-                           target_error=0.0 if head else math.nan, note=note))
-            if ctx.gpu and head:
-                try:
-                    t, p = _timed_pack(ctx, lambda name=name: pl.pack(
-                        shapes[name], phi, box=box, packing="impenetrable", seed=seeds[0],
-                        backend="numpy"))
-                    err = max_overlap(p)
-                except PackingError:
-                    t, err = math.nan, math.inf
-                out.append(row("dem-exact (host numpy)", setting + ", seed 1", t, err,
-                               "max residual overlap / particle area", "as above",
-                               note="the GPU machine's CPU, for comparison"))
+            times.append(t)
+            errs.append(max_overlap(p))
+            steps.append(p.info.get("steps", 0))
+        head = method == "exact" and not ctx.quick
+        N = int(round(phi * box**2 / shapes[name].area))
+        setting = f"{name}, phi {phi:g}, N {N}, overlap {method}" + (
+            f" ({opts['sample_points']} points/pair)" if method == "sampled" else "")
+        note = (f"{len(failed)} of {len(use)} seeds raised PackingError: "
+                + "; ".join(f[:160] for f in failed)) if failed else ""
+        out.append(row(f"dem-{method}", setting,
+                       statistics.median(times) if times else math.nan,
+                       math.inf if failed else max(errs),
+                       "max residual overlap / particle area (inf: a seed failed)",
+                       "shapely intersections of the true shapes (circumscribed "
+                       "512-gons for curves)",
+                       steps=int(statistics.median(steps)) if steps else 0,
+                       seeds_ok=len(times), headline=head,
+                       target_seconds=ctx.target(30.0, 2.0) if head else math.nan,
+                       target_error=0.0 if head else math.nan, note=note))
+        if ctx.gpu and head:
+            try:
+                t, p = _timed_pack(ctx, lambda name=name: pl.pack(
+                    shapes[name], phi, box=box, packing="impenetrable", seed=seeds[0],
+                    backend="numpy"))
+                err = max_overlap(p)
+            except PackingError:
+                t, err = math.nan, math.inf
+            out.append(row("dem-exact (host numpy)", setting + ", seed 1", t, err,
+                           "max residual overlap / particle area", "as above",
+                           note="the GPU machine's CPU, for comparison"))
     return out
 
 
