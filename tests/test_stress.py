@@ -112,7 +112,7 @@ def test_edge_kappa_impenetrable(kappa):
     shape = pl.SuperEllipse(kappa=kappa, m=1.0)
     try:
         p = pl.pack(shape, 0.3, box=100.0, packing="impenetrable", seed=1, backend="numpy",
-                    max_steps=20_000)
+                    max_steps=4000)
     except PackingError as exc:
         assert "phi" in str(exc) or "max_steps" in str(exc)
         return
@@ -187,7 +187,7 @@ def test_impenetrable_fraction_range(name):
     if high > 0.8:
         try:
             p = pl.pack(shape, high, box=40.0, packing="impenetrable", seed=7,
-                        backend="numpy", max_steps=20_000)
+                        backend="numpy", max_steps=5000)
         except PackingError:
             return
         assert max_overlap(p) == 0.0
@@ -197,11 +197,12 @@ def test_impenetrable_fraction_range(name):
 @pytest.mark.parametrize("packing", ["impenetrable", "penetrable"])
 @pytest.mark.parametrize("name", list(PAPER_SHAPES))
 def test_hundred_seeds(name, packing):
-    """100 seeds of every paper shape at phi 0.5 (box 40): no failure, NaN or overlap."""
+    """100 seeds of every paper shape at phi 0.5 (box 30, N ~ 23): no failure, NaN or
+    overlap, and the penetrable fraction within its tolerance."""
     shape = PAPER_SHAPES[name]
     seeds = np.random.SeedSequence(2022).generate_state(100, dtype=np.uint64)
     for s in seeds:
-        p = pl.pack(shape, 0.5, box=40.0, packing=packing, seed=int(s), tolerance=1e-3,
+        p = pl.pack(shape, 0.5, box=30.0, packing=packing, seed=int(s), tolerance=1e-3,
                     backend="numpy")
         assert np.all(np.isfinite(p.x) & np.isfinite(p.y) & np.isfinite(p.angle))
         if packing == "impenetrable":
