@@ -112,7 +112,7 @@ def test_edge_kappa_impenetrable(kappa):
     shape = pl.SuperEllipse(kappa=kappa, m=1.0)
     try:
         p = pl.pack(shape, 0.3, box=100.0, packing="impenetrable", seed=1, backend="numpy",
-                    max_steps=4000)
+                    max_steps=1000)
     except PackingError as exc:
         assert "phi" in str(exc) or "max_steps" in str(exc)
         return

@@ -117,22 +117,34 @@ def max_overlap(pack, vertices: int = 512) -> float:
     """Largest pairwise overlap area of the true shapes over the particle area (periodic).
 
     Polygons use their exact vertices; curved shapes their circumscribed ``vertices``-gon
-    (a superset), so a zero is a certificate and a positive value an upper bound.
+    (a superset), so a zero is a certificate and a positive value an upper bound. The
+    circumscribed polygon stands out of the curve by ~``R (pi/V)^2 / 2`` (6e-5 at d_eq 5,
+    V = 512): when it reports an overlap, the pairs are rechecked with 16x the vertices, so
+    that a certified gap of ~1e-5 (the DEM stops as soon as the true shapes are apart) is
+    not reported as an overlap.
     """
-    import shapely  # noqa: PLC0415
-
     from ..packing.union import periodic_polygons  # noqa: PLC0415
     from ..shapes import RegularPolygon  # noqa: PLC0415
 
-    mode = "area" if isinstance(pack.shape, RegularPolygon) else "circumscribed"
-    polys = periodic_polygons(pack.shape, pack.x, pack.y, pack.angle, pack.box, vertices, mode)
+    exact = isinstance(pack.shape, RegularPolygon)
+    mode = "area" if exact else "circumscribed"
+    val = _max_pair_overlap(periodic_polygons(pack.shape, pack.x, pack.y, pack.angle,
+                                              pack.box, vertices, mode))
+    if val > 0 and not exact:
+        val = _max_pair_overlap(periodic_polygons(pack.shape, pack.x, pack.y, pack.angle,
+                                                  pack.box, 16 * vertices, mode))
+    return val / pack.shape.area
+
+
+def _max_pair_overlap(polys) -> float:
+    import shapely  # noqa: PLC0415
+
     tree = shapely.STRtree(polys)
     a, b = tree.query(polys, predicate="intersects")
     keep = a < b
     if not keep.any():
         return 0.0
-    areas = shapely.area(shapely.intersection(polys[a[keep]], polys[b[keep]]))
-    return float(areas.max()) / pack.shape.area
+    return float(shapely.area(shapely.intersection(polys[a[keep]], polys[b[keep]])).max())
 
 
 def bench_impenetrable(ctx: Context) -> list[dict]:
