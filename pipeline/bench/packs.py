@@ -232,6 +232,16 @@ print(json.dumps({"seconds": t, "steps": int(p.info.get("steps", 0)), "n": p.n_p
 """
 
 
+def _env_with(root) -> dict:
+    """The environment with the repository first on PYTHONPATH (keeping the rest: the GPU
+    machine's offline wheels live there)."""
+    import os  # noqa: PLC0415
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(root) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
 def bench_large(ctx: Context) -> list[dict]:
     """DEM of N = 10^4 squares at phi 0.7 (box 529.6): the scaling case (GPU target 60 s).
 
@@ -258,8 +268,7 @@ def bench_large(ctx: Context) -> list[dict]:
         try:
             proc = subprocess.run([sys.executable, "-c", _LARGE, ctx.backend, str(N), out],
                                   capture_output=True, text=True, timeout=limit,
-                                  cwd=str(root), env={**__import__("os").environ,
-                                                      "PYTHONPATH": str(root)})
+                                  cwd=str(root), env=_env_with(root))
         except subprocess.TimeoutExpired:
             return [row("dem-exact", setting, math.nan, math.nan, "", "", headline=head,
                         target_seconds=60.0 if head else math.nan,
