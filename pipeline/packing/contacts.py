@@ -211,6 +211,47 @@ def _clip_terms(xp, ax, ay, bx, by, hnx, hny, hc):
     return cross, sx + ex, sy + ey, gx, gy
 
 
+def _edge_overlap(xp, pa, pb, qa, qb, nx, ny, t0, t1):
+    """Overlap terms of two edge sets restricted to the slab ``t0 <= n.p <= t1``.
+
+    ``pa, pb`` (and ``qa, qb``) are ``(ax, ay)`` / ``(bx, by)`` tuples of (B, E) arrays: the
+    edges of P (of Q) that can meet the other polygon. Each edge is clipped to the other
+    polygon's window half-planes and the slab (Green's theorem, as in pipeline.geometry).
+
+    Returns
+    -------
+    area, cx, cy, gx, gy : arrays (B,)
+        Overlap area, centroid and area gradient; 0 where ``valid`` is False.
+    valid : bool array (B,)
+    """
+    pax, pay = pa
+    pbx, pby = pb
+    qax, qay = qa
+    qbx, qby = qb
+    # half-planes n . p <= c of the window edges (outward normal of a CCW edge: (ey, -ex))
+    pnx, pny = pby - pay, -(pbx - pax)
+    qnx, qny = qby - qay, -(qbx - qax)
+    pc = pnx * pax + pny * pay
+    qc = qnx * qax + qny * qay
+    # the slab: t0 <= n . p <= t1, i.e. (-n) . p <= -t0 and n . p <= t1
+    snx = xp.stack([-nx, nx], axis=1)
+    sny = xp.stack([-ny, ny], axis=1)
+    sc = xp.stack([-t0, t1], axis=1)
+    c1, sx1, sy1, g1x, g1y = _clip_terms(
+        xp, pax, pay, pbx, pby, xp.concatenate([qnx, snx], 1), xp.concatenate([qny, sny], 1),
+        xp.concatenate([qc, sc], 1))
+    c2, sx2, sy2, g2x, g2y = _clip_terms(
+        xp, qax, qay, qbx, qby, xp.concatenate([pnx, snx], 1), xp.concatenate([pny, sny], 1),
+        xp.concatenate([pc, sc], 1))
+    area = 0.5 * (c1.sum(1) + c2.sum(1))
+    mx = ((sx1 * c1).sum(1) + (sx2 * c2).sum(1)) / 6.0
+    my = ((sy1 * c1).sum(1) + (sy2 * c2).sum(1)) / 6.0
+    pos = (area > 0) & (t0 < t1)
+    safe = xp.where(pos, area, 1.0)
+    z = lambda v: xp.where(pos, v, 0.0)  # noqa: E731
+    return z(area), z(mx / safe), z(my / safe), z(g1x - g2x), z(g1y - g2y), pos
+
+
 def slab_overlap(xp, poly, ai, aj, dx, dy, W: int, axis=None):
     """Intersection area and centroid of pairs of congruent convex polygons.
 
@@ -260,28 +301,7 @@ def slab_overlap(xp, poly, ai, aj, dx, dy, W: int, axis=None):
     fPx, fPy, fQx, fQy = Px.reshape(-1), Py.reshape(-1), Qx.reshape(-1), Qy.reshape(-1)
     pax, pay, pbx, pby = fPx[ip], fPy[ip], fPx[nxt(ip)], fPy[nxt(ip)]
     qax, qay, qbx, qby = fQx[iq], fQy[iq], fQx[nxt(iq)], fQy[nxt(iq)]
-    # half-planes n . p <= c of the window edges (outward normal of a CCW edge: (ey, -ex))
-    pnx, pny = pby - pay, -(pbx - pax)
-    qnx, qny = qby - qay, -(qbx - qax)
-    pc = pnx * pax + pny * pay
-    qc = qnx * qax + qny * qay
-    # the slab: t0 <= n . p <= t1, i.e. (-n) . p <= -t0 and n . p <= t1
-    snx = xp.stack([-nx, nx], axis=1)
-    sny = xp.stack([-ny, ny], axis=1)
-    sc = xp.stack([-t0, t1], axis=1)
-    c1, sx1, sy1, g1x, g1y = _clip_terms(
-        xp, pax, pay, pbx, pby, xp.concatenate([qnx, snx], 1), xp.concatenate([qny, sny], 1),
-        xp.concatenate([qc, sc], 1))
-    c2, sx2, sy2, g2x, g2y = _clip_terms(
-        xp, qax, qay, qbx, qby, xp.concatenate([pnx, snx], 1), xp.concatenate([pny, sny], 1),
-        xp.concatenate([pc, sc], 1))
-    area = 0.5 * (c1.sum(1) + c2.sum(1))
-    mx = ((sx1 * c1).sum(1) + (sx2 * c2).sum(1)) / 6.0
-    my = ((sy1 * c1).sum(1) + (sy2 * c2).sum(1)) / 6.0
-    pos = (area > 0) & (t0 < t1)
-    safe = xp.where(pos, area, 1.0)
-    z = lambda v: xp.where(pos, v, 0.0)  # noqa: E731
-    return z(area), z(mx / safe), z(my / safe), z(g1x - g2x), z(g1y - g2y)
+    return _edge_overlap(xp, (pax, pay), (pbx, pby), (qax, qay), (qbx, qby), nx, ny, t0, t1)[:5]
 
 
 def polygons_separated(xp, poly, ai, aj, dx, dy):
@@ -435,27 +455,7 @@ def windowed_overlap(xp, poly, alpha, ai, aj, dx, dy, axis, W: int):
     nx, ny, t0, t1 = nx[sel], ny[sel], t0[sel], t1[sel]
     pax, pay, pbx, pby = Px[:, :-1], Py[:, :-1], Px[:, 1:], Py[:, 1:]
     qax, qay, qbx, qby = Qx[:, :-1], Qy[:, :-1], Qx[:, 1:], Qy[:, 1:]
-    pnx, pny = pby - pay, -(pbx - pax)
-    qnx, qny = qby - qay, -(qbx - qax)
-    pc = pnx * pax + pny * pay
-    qc = qnx * qax + qny * qay
-    snx = xp.stack([-nx, nx], axis=1)
-    sny = xp.stack([-ny, ny], axis=1)
-    sc = xp.stack([-t0, t1], axis=1)
-    c1, sx1, sy1, g1x, g1y = _clip_terms(
-        xp, pax, pay, pbx, pby, xp.concatenate([qnx, snx], 1), xp.concatenate([qny, sny], 1),
-        xp.concatenate([qc, sc], 1))
-    c2, sx2, sy2, g2x, g2y = _clip_terms(
-        xp, qax, qay, qbx, qby, xp.concatenate([pnx, snx], 1), xp.concatenate([pny, sny], 1),
-        xp.concatenate([pc, sc], 1))
-    a = 0.5 * (c1.sum(1) + c2.sum(1))
-    mx = ((sx1 * c1).sum(1) + (sx2 * c2).sum(1)) / 6.0
-    my = ((sy1 * c1).sum(1) + (sy2 * c2).sum(1)) / 6.0
-    pos = (a > 0) & (t0 < t1)
-    safe = xp.where(pos, a, 1.0)
-    area[sel] = xp.where(pos, a, 0.0)
-    cx[sel] = xp.where(pos, mx / safe, 0.0)
-    cy[sel] = xp.where(pos, my / safe, 0.0)
-    gx[sel] = xp.where(pos, g1x - g2x, 0.0)
-    gy[sel] = xp.where(pos, g1y - g2y, 0.0)
+    terms = _edge_overlap(xp, (pax, pay), (pbx, pby), (qax, qay), (qbx, qby), nx, ny, t0, t1)
+    for out, v in zip((area, cx, cy, gx, gy), terms[:5], strict=True):
+        out[sel] = v
     return area, cx, cy, gx, gy, ok
