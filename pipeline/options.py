@@ -56,6 +56,12 @@ class PenetrableOptions:
         Proposals for one particle before it stays where it is (still an exact kernel).
     max_checks : int
         Exact checks before giving up with PackingError.
+    gpu_min_particles : int
+        With a GPU backend, the chain runs on the host's NumPy unless ``N`` is at least
+        this. The default never uses the GPU: each move updates one bounding box after the
+        last, a chain of small dependent steps in which a GPU only adds launch latency
+        (Table 5 case: 6.5-12 s on an H100 against 1.9-2.4 s on one CPU core). 0 forces
+        the GPU.
     """
 
     tolerance: float = 1e-4
@@ -69,6 +75,7 @@ class PenetrableOptions:
     chain_vertices: int = 128
     max_proposals_per_update: int = 4096
     max_checks: int = 20
+    gpu_min_particles: int = 2**62
 
 
 @dataclass(frozen=True)
@@ -130,6 +137,12 @@ class ImpenetrableOptions:
         area normal (``info["normal_switch_step"]`` says when).
     switch_after : int
         Steps without progress before ``auto`` switches to the area normal.
+    gpu_min_particles : int
+        With a GPU backend and ``overlap: exact``, packs of fewer particles run on the host's
+        NumPy: a DEM step is ~600 small array operations, launch-bound on a GPU (~15 ms a
+        step whatever N) while the CPU's cost grows with N; the GPU wins from about
+        a thousand particles (N 10^4 squares: 42 s on an H100, 816 s on 2 CPU cores).
+        ``sampled`` overlaps always use the GPU (10^6 points per pair). 0 forces the GPU.
     """
 
     overlap: str = "exact"
@@ -151,6 +164,7 @@ class ImpenetrableOptions:
     patience: int = 20_000
     normal: str = "auto"
     switch_after: int = 300
+    gpu_min_particles: int = 1000
 
 
 @dataclass(frozen=True)

@@ -298,10 +298,14 @@ def test_fig10_squares_phi_0_7():
 @pytest.mark.gpu
 @pytest.mark.parametrize("shape", [PENT, SE])
 def test_cupy_dem_is_deterministic_and_overlap_free(cp, shape):
-    kw = dict(box=30.0, packing="impenetrable", seed=5)
+    kw = dict(box=30.0, packing="impenetrable", seed=5, gpu_min_particles=0)
     a = pl.pack(shape, 0.6, backend="cupy", **kw)
     b = pl.pack(shape, 0.6, backend="cupy", **kw)
     assert a.info["backend"] == "cupy"
+    # same steps as the host's NumPy (the default dispatch of so small a pack)
+    c = pl.pack(shape, 0.6, backend="cupy", **{**kw, "gpu_min_particles": 1000})
+    assert c.info["backend"] == "numpy" and "dispatch" in c.info
+    assert c.info["steps"] == a.info["steps"]
     assert np.array_equal(a.x, b.x) and np.array_equal(a.angle, b.angle)
     assert max_pair_overlap(shape, a.x, a.y, a.angle, 30.0) <= 1e-6 * shape.area
     ai, aj, dx, dy = _random_pairs(np.random.default_rng(0), shape, 300, 2 * shape.circumradius)
@@ -310,3 +314,16 @@ def test_cupy_dem_is_deterministic_and_overlap_free(cp, shape):
     got = _exact_overlaps(cp, shape, model, *(cp.asarray(v) for v in (ai, aj, dx, dy)))
     for r, g in zip(ref, got, strict=True):
         assert np.abs(r - cp.asnumpy(g)).max() < 1e-9
+
+
+def test_gpu_requests_for_small_packs_run_on_the_host(monkeypatch):
+    import pipeline.packing as packing
+
+    gpu = object()  # stands for the CuPy namespace
+    monkeypatch.setattr(packing, "backend_name", lambda xp: "cupy" if xp is gpu else "numpy")
+    xp, why = packing._dispatch(gpu, 407, 1000)
+    assert xp is np and "N = 407 < gpu_min_particles = 1000" in why
+    assert packing._dispatch(gpu, 10_000, 1000) == (gpu, "")
+    assert packing._dispatch(gpu, 407, 0) == (gpu, "")          # forced
+    assert packing._dispatch(np, 10, 1000) == (np, "")           # a NumPy request stays
+    assert ImpenetrableOptions().gpu_min_particles == 1000

@@ -196,9 +196,13 @@ def test_table5_case(shape):
 @pytest.mark.gpu
 def test_cupy_penetrable_matches_numpy(cp):
     kw = dict(box=30.0, seed=9, tolerance=1e-4)
-    a = pl.pack(SE, 0.6, backend="cupy", **kw)
+    a = pl.pack(SE, 0.6, backend="cupy", gpu_min_particles=0, **kw)
     b = pl.pack(SE, 0.6, backend="numpy", **kw)
-    assert a.info["backend"] == "cupy"
+    assert a.info["backend"] == "cupy" and "dispatch" not in a.info
+    # by default a GPU request runs the chain on the host, with the same poses as NumPy
+    c = pl.pack(SE, 0.6, backend="cupy", **kw)
+    assert c.info["backend"] == "numpy" and "gpu_min_particles" in c.info["dispatch"]
+    assert np.array_equal(c.x, b.x) and np.array_equal(c.angle, b.angle)
     assert abs(a.phi - 0.6) <= 1e-4 and abs(b.phi - 0.6) <= 1e-4
     # same host random stream: the chains agree unless round-off flips a decision (on an
     # H100 the Table 5 runs made identical proposal counts on both backends)

@@ -97,18 +97,19 @@ def bench_penetrable(ctx: Context) -> list[dict]:
                            headline=head, target_seconds=ctx.target(5.0, 1.0) if head
                            else math.nan, target_error=tol))
             if ctx.gpu and head:
-                # the chain is latency-bound (one particle per move): the same run with
-                # the host's NumPy, for the choice of backend per packer
+                # a GPU request runs the chain on the host by default (gpu_min_particles):
+                # the same packs forced onto the GPU, the data behind that choice
                 times = []
                 for s in use:
                     t, p = _timed_pack(ctx, lambda s=s, tol=tol, name=name: pl.pack(
                         shapes[name], 0.8, box=100.0, packing="penetrable", seed=s,
-                        tolerance=tol, backend="numpy"))
+                        tolerance=tol, backend=ctx.backend, gpu_min_particles=0))
                     times.append(t)
-                out.append(row("boolean-gibbs (host numpy)", f"{name}, tolerance {tol:.0e}",
+                out.append(row("boolean-gibbs (forced GPU)", f"{name}, tolerance {tol:.0e}",
                                statistics.median(times), fraction_error(p, 0.8),
                                "max over seeds |phi - 0.8|", "as above", tolerance=tol,
-                               note="the GPU machine's CPU, for comparison"))
+                               note="gpu_min_particles 0; the headline row ran where the "
+                                    "pipeline's default puts it (the host)"))
     return out
 
 
@@ -205,16 +206,18 @@ def bench_impenetrable(ctx: Context) -> list[dict]:
                        target_seconds=ctx.target(30.0, 2.0) if head else math.nan,
                        target_error=0.0 if head else math.nan, note=note))
         if ctx.gpu and head:
+            # the headline ran where a GPU request puts N 407 (the host, gpu_min_particles);
+            # the same pack forced onto the GPU
             try:
                 t, p = _timed_pack(ctx, lambda name=name: pl.pack(
                     shapes[name], phi, box=box, packing="impenetrable", seed=seeds[0],
-                    backend="numpy"))
+                    backend=ctx.backend, gpu_min_particles=0))
                 err = max_overlap(p)
             except PackingError:
                 t, err = math.nan, math.inf
-            out.append(row("dem-exact (host numpy)", setting + ", seed 1", t, err,
+            out.append(row("dem-exact (forced GPU)", setting + ", seed 1", t, err,
                            "max residual overlap / particle area", "as above",
-                           note="the GPU machine's CPU, for comparison"))
+                           note="gpu_min_particles 0"))
     return out
 
 

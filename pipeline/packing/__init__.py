@@ -96,6 +96,14 @@ def _number(name: str, value) -> float:
     return v
 
 
+def _dispatch(xp, n: int, gpu_min_particles: int):
+    """``(namespace, reason)``: the host's NumPy for a GPU request below the size where the
+    GPU pays (``gpu_min_particles``, an option of each packer), else ``xp`` unchanged."""
+    if backend_name(xp) == "cupy" and n < gpu_min_particles:
+        return np, f"host numpy: N = {n} < gpu_min_particles = {gpu_min_particles}"
+    return xp, ""
+
+
 def pack(shape: Shape, phi: float, box: float = 100.0, packing: str = "penetrable",
          seed=None, tolerance: float = 1e-4, backend: str = "auto", **options) -> Packing:
     """Build a packing of congruent particles in the periodic box ``[0, box)^2``.
@@ -118,6 +126,8 @@ def pack(shape: Shape, phi: float, box: float = 100.0, packing: str = "penetrabl
     tolerance : float
         Window half-width of the penetrable fraction (> 0).
     backend : {"auto", "numpy", "cupy"}
+        Array backend. A GPU request runs the packer on the host's NumPy when the pack is
+        too small for the GPU to pay (option ``gpu_min_particles``; ``info["dispatch"]``).
     **options
         Fields of :class:`~pipeline.options.PenetrableOptions` or
         :class:`~pipeline.options.ImpenetrableOptions`.
@@ -161,11 +171,16 @@ def pack(shape: Shape, phi: float, box: float = 100.0, packing: str = "penetrabl
                                    f"must be below half of min(phi, 1 - phi) = "
                                    f"{0.5 * min(phi, 1.0 - phi):g}")
         opts = _options(PenetrableOptions, {**options, "tolerance": tolerance})
+        xp, why = _dispatch(xp, boolean_count(shape, phi, box), opts.gpu_min_particles)
         result = pack_penetrable(shape, phi, box, rng, xp, opts)
     else:
         opts = _options(ImpenetrableOptions, options)
+        n = int(round(phi * box**2 / shape.area))
+        xp, why = _dispatch(xp, n, 0 if opts.overlap == "sampled" else opts.gpu_min_particles)
         result = pack_impenetrable(shape, phi, box, rng, xp, opts)
     info = dict(result.info)
     info["backend"] = backend_name(xp)
+    if why:
+        info["dispatch"] = why
     return Packing(result.shape, result.x, result.y, result.angle, box=result.box,
                    phi=result.phi, info=info)
