@@ -33,7 +33,7 @@ PY
 # 1. the GPU run (device named in every row)
 # order: the headline kernels first; the whole studies last (benchmarks/device_studies.sh
 # also times them in full)
-ORDER=s1,s2,s3,penetrable,impenetrable,large,overlap,memory,studies,porespy
+ORDER=${ORDER:-s1,s2,s3,penetrable,impenetrable,large,overlap,memory,studies,porespy}
 timeout $((BUDGET + 90)) $PY -m pipeline bench --backend "$BACKEND" --out "$DEST" \
   --max-seconds "$BUDGET" --only "$ORDER" 2>&1 | tee "$DEST/bench.log"
 rc=${PIPESTATUS[0]}

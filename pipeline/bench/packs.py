@@ -99,14 +99,12 @@ def bench_penetrable(ctx: Context) -> list[dict]:
             if ctx.gpu and head:
                 # a GPU request runs the chain on the host by default (gpu_min_particles):
                 # the same packs forced onto the GPU, the data behind that choice
-                times = []
-                for s in use:
-                    t, p = _timed_pack(ctx, lambda s=s, tol=tol, name=name: pl.pack(
-                        shapes[name], 0.8, box=100.0, packing="penetrable", seed=s,
-                        tolerance=tol, backend=ctx.backend, gpu_min_particles=0))
-                    times.append(t)
-                out.append(row("boolean-gibbs (forced GPU)", f"{name}, tolerance {tol:.0e}",
-                               statistics.median(times), fraction_error(p, 0.8),
+                t, p = _timed_pack(ctx, lambda tol=tol, name=name, s=use[0]: pl.pack(
+                    shapes[name], 0.8, box=100.0, packing="penetrable", seed=s,
+                    tolerance=tol, backend=ctx.backend, gpu_min_particles=0))
+                out.append(row("boolean-gibbs (forced GPU)",
+                               f"{name}, tolerance {tol:.0e}, seed {use[0]}",
+                               t, fraction_error(p, 0.8),
                                "max over seeds |phi - 0.8|", "as above", tolerance=tol,
                                note="gpu_min_particles 0; the headline row ran where the "
                                     "pipeline's default puts it (the host)"))
