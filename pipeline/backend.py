@@ -100,3 +100,45 @@ def synchronize(xp: ModuleType) -> None:
     """Wait for queued GPU work (no-op on NumPy); use before reading a timer."""
     if backend_name(xp) == "cupy":
         xp.cuda.Device().synchronize()
+
+
+def segment_sum(xp: ModuleType, ids, w, n: int, *, sort: bool | None = None):
+    """Sums of ``w`` grouped by ``ids``, added in the same order on every run.
+
+    Parameters
+    ----------
+    xp : module
+        Array namespace of ``ids`` and ``w``.
+    ids : array of int, shape (K,)
+        Group of each value, in ``[0, n)``.
+    w : array of float, shape (K,)
+        Values.
+    n : int
+        Number of groups.
+    sort : bool, optional
+        Force (True) or skip (False) the sorted path; default: sorted except on NumPy.
+
+    Returns
+    -------
+    array, shape (n,)
+        ``out[k] = sum(w[ids == k])`` (0 for an empty group).
+
+    Notes
+    -----
+    NumPy's weighted ``bincount`` adds sequentially. CuPy's adds with atomics, whose order
+    changes from run to run; in a chaotic integration (the DEM) the last-bit differences
+    grow until two runs from one seed end in different packs (seen on an H200). The sorted
+    path orders the values by group (a stable sort), takes one cumulative sum and
+    differences it at the group ends (found by ``searchsorted``, no host sync): a fixed
+    order, with an absolute error of about ``eps * K * max|w|``.
+    """
+    if sort is None:
+        sort = backend_name(xp) != "numpy"
+    if not sort:
+        return xp.bincount(ids, weights=w, minlength=n)[:n]
+    order = xp.argsort(ids, kind="stable") if xp is np else xp.argsort(ids)  # CuPy: stable
+    ids_s = ids[order]
+    cs = xp.concatenate([xp.zeros(1, dtype=w.dtype), xp.cumsum(w[order])])
+    ends = cs[xp.searchsorted(ids_s, xp.arange(n), side="right")]
+    return ends - xp.concatenate([xp.zeros(1, dtype=w.dtype), ends[:-1]])
+

@@ -302,10 +302,11 @@ def test_cupy_dem_is_deterministic_and_overlap_free(cp, shape):
     a = pl.pack(shape, 0.6, backend="cupy", **kw)
     b = pl.pack(shape, 0.6, backend="cupy", **kw)
     assert a.info["backend"] == "cupy"
-    # same steps as the host's NumPy (the default dispatch of so small a pack)
+    # the default for so small a pack: the host's NumPy (rounding differs from the GPU's,
+    # so the chaotic relaxation ends elsewhere, as safely)
     c = pl.pack(shape, 0.6, backend="cupy", **{**kw, "gpu_min_particles": 1000})
     assert c.info["backend"] == "numpy" and "dispatch" in c.info
-    assert c.info["steps"] == a.info["steps"]
+    assert max_pair_overlap(shape, c.x, c.y, c.angle, 30.0) <= 1e-6 * shape.area
     assert np.array_equal(a.x, b.x) and np.array_equal(a.angle, b.angle)
     assert max_pair_overlap(shape, a.x, a.y, a.angle, 30.0) <= 1e-6 * shape.area
     ai, aj, dx, dy = _random_pairs(np.random.default_rng(0), shape, 300, 2 * shape.circumradius)
@@ -327,3 +328,17 @@ def test_gpu_requests_for_small_packs_run_on_the_host(monkeypatch):
     assert packing._dispatch(gpu, 407, 0) == (gpu, "")          # forced
     assert packing._dispatch(np, 10, 1000) == (np, "")           # a NumPy request stays
     assert ImpenetrableOptions().gpu_min_particles == 1000
+
+
+def test_segment_sum_in_fixed_order_equals_bincount():
+    from pipeline.backend import segment_sum
+
+    rng = np.random.default_rng(3)
+    n = 50
+    ids = rng.integers(0, n - 5, 4000)           # the last groups stay empty
+    w = rng.normal(0.0, 1e3, ids.size)
+    ref = np.bincount(ids, weights=w, minlength=n)
+    got = segment_sum(np, ids, w, n, sort=True)
+    assert got.shape == (n,) and np.all(got[n - 5:] == 0.0)
+    assert np.abs(got - ref).max() <= 1e-12 * np.abs(w).sum()
+    assert np.array_equal(segment_sum(np, ids, w, n), ref)     # NumPy: bincount itself

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..backend import to_host
+from ..backend import segment_sum, to_host
 from ..configuration import Packing
 from ..errors import InvalidParameter, PackingError
 from ..options import ImpenetrableOptions
@@ -441,8 +441,9 @@ def _forces(xp, m: ContactModel, i, j, dx, dy, S, cx, cy, nvx, nvy, vx, vy, om, 
     Fy = fn * ny + k * fty
     ti = rix * Fy - riy * Fx               # R_c,i x F on i
     tj = -(rjx * Fy - rjy * Fx)            # R_c,j x (-F) on j
-    # one scatter-add for the three sums (a bincount costs a device sync on CuPy)
+    # one grouped sum for the three sums, in a fixed order: a GPU's atomic adds would make
+    # the run irreproducible from its seed (segment_sum)
     ids = xp.concatenate([i, j, i + N, j + N, i + 2 * N, j + 2 * N])
     w = xp.concatenate([Fx, -Fx, Fy, -Fy, ti, tj])
-    out = xp.bincount(ids, weights=w, minlength=3 * N)
+    out = segment_sum(xp, ids, w, 3 * N)
     return out[:N], out[N:2 * N], out[2 * N:3 * N]
