@@ -137,6 +137,16 @@ class ImpenetrableOptions:
         area normal (``info["normal_switch_step"]`` says when).
     switch_after : int
         Steps without progress before ``auto`` switches to the area normal.
+    drag : float
+        Background drag, not in the paper: every translational and angular velocity decays
+        by ``exp(-drag)`` per contact period ``2 pi sqrt(m / (2 k_n))``, contact or not
+        (0 = the paper's model). Without it the energy of the overlapping start turns into a
+        dissipative granular gas that clusters before it cools: impenetrable triangles and
+        ellipses kappa 5 at phi 0.5 kept voids of several d_eq (S2 0.009 above phi^2 over
+        r = 2-5 d_eq). A uniform drag cools the gas without that feedback: the excess falls
+        to the noise (<= 0.001) for every shape tried at phi 0.2-0.8, with 3-10x fewer
+        steps. Much stronger drag (~2) freezes the clusters of the random start instead, as
+        strong contact damping does.
     gpu_min_particles : int
         With a GPU backend and ``overlap: exact``, packs of fewer particles run on the host's
         NumPy: a DEM step is ~600 small array operations, launch-bound on a GPU (~15 ms a
@@ -165,6 +175,7 @@ class ImpenetrableOptions:
     normal: str = "auto"
     switch_after: int = 300
     gpu_min_particles: int = 1000
+    drag: float = 0.6
 
 
 @dataclass(frozen=True)

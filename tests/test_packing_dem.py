@@ -342,3 +342,17 @@ def test_segment_sum_in_fixed_order_equals_bincount():
     assert got.shape == (n,) and np.all(got[n - 5:] == 0.0)
     assert np.abs(got - ref).max() <= 1e-12 * np.abs(w).sum()
     assert np.array_equal(segment_sum(np, ids, w, n), ref)     # NumPy: bincount itself
+
+
+@pytest.mark.parametrize("shape", [pl.RegularPolygon(3), pl.Disk()], ids=["triangle", "disk"])
+def test_impenetrable_packs_have_no_large_scale_density_excess(shape):
+    # S2(r) of an impenetrable pack relaxes to phi^2 within a few d_eq. Two failure modes
+    # of the relaxation leave it above: a dissipative gas that clusters (drag 0, triangles:
+    # +0.0099 over r = 2-5 d_eq) and a quench that freezes the random start's clusters
+    # (contact damping 0.6, disks: +0.019). Penetrable packs sit within +-0.001.
+    r = np.arange(10.0, 25.01, 1.0)
+    excess = []
+    for seed in (1, 2):
+        p = pl.pack(shape, 0.5, box=100.0, packing="impenetrable", seed=seed, backend="numpy")
+        excess.append(np.mean(pl.s2(p, r, resolution=16, backend="numpy") - p.phi**2))
+    assert abs(np.mean(excess)) < 0.003

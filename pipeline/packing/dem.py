@@ -87,6 +87,8 @@ class ContactModel:
     mass, inertia : float
         Particle mass and moment of inertia about its centre.
     k_n, k_t, gamma_n, gamma_t, mu, dt : float
+    drag : float
+        Background drag rate (1 / time): every velocity decays as ``exp(-drag t)``.
     """
 
     poly: np.ndarray
@@ -103,6 +105,7 @@ class ContactModel:
     gamma_t: float
     mu: float
     dt: float
+    drag: float = 0.0
 
 
 def _polar_moment(poly: np.ndarray) -> float:
@@ -157,14 +160,14 @@ def contact_model(shape: Shape, opts: ImpenetrableOptions) -> ContactModel:
     crit = 2.0 * math.sqrt(opts.k_n * m_red)
     gamma_n = opts.gamma_n if opts.gamma_n is not None else opts.damping * crit
     gamma_t = opts.gamma_t if opts.gamma_t is not None else 0.5 * gamma_n
-    dt = opts.dt if opts.dt is not None else opts.dt_fraction * 2.0 * math.pi * math.sqrt(
-        m_red / opts.k_n)
+    period = 2.0 * math.pi * math.sqrt(m_red / opts.k_n)      # of a linear normal contact
+    dt = opts.dt if opts.dt is not None else opts.dt_fraction * period
     sigma = 1.0 if exact_vertices else float(shape_gauge(shape, poly).max())
     return ContactModel(poly=poly, scale=scale, radius=radius, ring_area=max(ring, 0.0),
                         sigma=sigma * (1.0 + 1e-12), alpha=normal_angles(poly),
                         mass=mass, inertia=inertia, k_n=float(opts.k_n), k_t=float(opts.k_t),
                         gamma_n=float(gamma_n), gamma_t=float(gamma_t), mu=float(opts.mu),
-                        dt=float(dt))
+                        dt=float(dt), drag=float(opts.drag) / period)
 
 
 def _exact_overlaps(xp, shape, model: ContactModel, ai, aj, dx, dy, dev=None):
@@ -270,6 +273,7 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
     vy = xp.zeros(N)
     om = xp.zeros(N)
     dt = model.dt
+    decay = math.exp(-model.drag * dt)     # background drag (opts.drag), integrated exactly
     exact = opts.overlap == "exact"
     dev = (xp.asarray(model.poly), xp.asarray(model.alpha))   # copied to the device once
     area_normal = opts.normal == "area" and exact
@@ -284,7 +288,8 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
     step = 0
     info = {"method": f"dem-{opts.overlap}", "n_particles": N, "dt": dt,
             "k_n": model.k_n, "gamma_n": model.gamma_n, "gamma_t": model.gamma_t,
-            "k_t": model.k_t, "mu": model.mu, "mass": model.mass, "inertia": model.inertia,
+            "k_t": model.k_t, "mu": model.mu, "drag": model.drag, "mass": model.mass,
+            "inertia": model.inertia,
             "margin": float(model.scale - 1.0) if not exact else float(
                 np.hypot(model.poly[:, 0], model.poly[:, 1]).max() / shape.circumradius - 1.0),
             "list_builds": 0, "normal": opts.normal if exact else "centres",
@@ -371,9 +376,9 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
         fx, fy, tq = _forces(xp, model, i[hit], j[hit], dx[hit], dy[hit], S[hit], cx[hit],
                              cy[hit], nvx, nvy, vx, vy, om, N)
         # --- leapfrog (eqs. 10-13) -------------------------------------------------------
-        vx = vx + fx * (dt / model.mass)
-        vy = vy + fy * (dt / model.mass)
-        om = om + tq * (dt / model.inertia)
+        vx = (vx + fx * (dt / model.mass)) * decay
+        vy = (vy + fy * (dt / model.mass)) * decay
+        om = (om + tq * (dt / model.inertia)) * decay
         x = xp.mod(x + vx * dt, box)
         y = xp.mod(y + vy * dt, box)
         th = th + om * dt
