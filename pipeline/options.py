@@ -149,10 +149,13 @@ class ImpenetrableOptions:
         strong contact damping does.
     gpu_min_particles : int
         With a GPU backend and ``overlap: exact``, packs of fewer particles run on the host's
-        NumPy: a DEM step is ~600 small array operations, launch-bound on a GPU (~15 ms a
-        step whatever N) while the CPU's cost grows with N; the GPU wins from about
-        a thousand particles (N 10^4 squares: 42 s on an H100, 816 s on 2 CPU cores).
-        ``sampled`` overlaps always use the GPU (10^6 points per pair). 0 forces the GPU.
+        NumPy. A DEM step is ~600 small array operations, launch-bound on a GPU, and with
+        the background drag a pack takes only ~100-500 steps: measured, the host is faster
+        at N 407 (1.2 s against 5.1 s forced onto an H200, pentagons phi 0.8) and still at
+        N 10^4 (squares phi 0.7: 17 s on 2 CPU cores, 31 s on the H200). The crossover
+        above 10^4 is not measured yet; 20 000 keeps every measured case where it ran
+        fastest. ``sampled`` overlaps always use the GPU (10^6 points per pair). 0 forces
+        the GPU.
     """
 
     overlap: str = "exact"
@@ -174,7 +177,7 @@ class ImpenetrableOptions:
     patience: int = 20_000
     normal: str = "auto"
     switch_after: int = 300
-    gpu_min_particles: int = 1000
+    gpu_min_particles: int = 20_000
     drag: float = 0.6
 
 

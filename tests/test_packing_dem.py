@@ -327,7 +327,7 @@ def test_gpu_requests_for_small_packs_run_on_the_host(monkeypatch):
     assert packing._dispatch(gpu, 10_000, 1000) == (gpu, "")
     assert packing._dispatch(gpu, 407, 0) == (gpu, "")          # forced
     assert packing._dispatch(np, 10, 1000) == (np, "")           # a NumPy request stays
-    assert ImpenetrableOptions().gpu_min_particles == 1000
+    assert ImpenetrableOptions().gpu_min_particles == 20_000
 
 
 def test_segment_sum_in_fixed_order_equals_bincount():

@@ -226,7 +226,9 @@ shape = pl.RegularPolygon(4)
 box = (N * shape.area / 0.7) ** 0.5
 pl.pack(shape, 0.3, box=30.0, packing="impenetrable", seed=0, backend=backend)  # warm-up
 t0 = time.perf_counter()
-p = pl.pack(shape, 0.7, box=box, packing="impenetrable", seed=1, backend=backend)
+# the GPU scaling case: forced onto the GPU for a GPU backend (gpu_min_particles = 0)
+p = pl.pack(shape, 0.7, box=box, packing="impenetrable", seed=1, backend=backend,
+            gpu_min_particles=0)
 t = time.perf_counter() - t0
 np.savez(out, x=p.x, y=p.y, angle=p.angle, box=box)
 print(json.dumps({"seconds": t, "steps": int(p.info.get("steps", 0)), "n": p.n_particles}))
