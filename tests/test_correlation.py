@@ -147,7 +147,11 @@ def test_s2_fft_single_raster_error_over_configurations(shape, n_vertices):
     # d_eq it stays within the targets for every configuration
     for seed in range(3):
         pack = rsa(shape, 100.0, 0.4, 100 + seed)
-        exact = th.exact_s2(pack, R_EXACT, n_angles=256, n_vertices=n_vertices)
+        # the RSA keeps circumscribed 64-gons apart; the reference's 16-gons of touching
+        # ellipses may still overlap a little (seed 100: 4.6e-3 in all, 1.1e-6 of N A, a
+        # double count of 4.6e-7 in S2, far below the tolerances asserted here)
+        exact = th.exact_s2(pack, R_EXACT, n_angles=256, n_vertices=n_vertices,
+                            overlap_tol=1e-5)
         err = pl.s2(pack, R_EXACT) - exact
         print(f"{shape.label} seed {seed}: mean {np.abs(err).mean():.2e} "
               f"max {np.abs(err).max():.2e} at r=0 {err[0]:.2e}")
