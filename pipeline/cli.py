@@ -186,7 +186,8 @@ def _check(args) -> int:
         total += est
         print(f"{c.key:<{width}}  {c.seed:>20}  {c.expected_particles:>5}  {est:>8.3g}")
     print(f"rough cost: {total:.3g} CPU-seconds ({total / 3600:.2g} CPU-hours) in total; "
-          "a GPU is typically 10-100x faster per case")
+          "on a GPU S2/S3 run ~10-20x faster (BENCHMARKS.md); packs below "
+          "gpu_min_particles run on the host either way")
     path = args.store or study.default_store
     prepare(path, study, create=False)  # raises StoreError for a store of another study
     if exists(path):
