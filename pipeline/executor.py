@@ -122,9 +122,13 @@ def connect(spec: ClusterSpec, *, scheduler: str | None = None, workers: int | N
                 kwargs["memory_limit"] = spec.memory_limit
             # ":0": a free port for the scheduler's HTTP routes; the default 8787 clashes
             # (and warns on stderr) when two runs share a machine
+            # silence_logs CRITICAL: at shutdown a worker's heartbeat can race the closing
+            # scheduler and log a CommClosedError traceback at ERROR level (seen in CI),
+            # which would break the one-line error output; task errors are reported by the
+            # pipeline itself. `cluster: {options: {silence_logs: 20}}` brings logs back.
+            kwargs = {"silence_logs": logging.CRITICAL, **kwargs, **spec.options}
             cluster = LocalCluster(n_workers=n, threads_per_worker=threads, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR,
-                                   **kwargs, **spec.options)
+                                   dashboard_address=":0", **kwargs)
             client = Client(cluster, timeout=timeout)
             desc = f"LocalCluster {n} workers x {threads} threads"
     except PipelineError:
