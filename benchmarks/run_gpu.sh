@@ -15,14 +15,12 @@ export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 mkdir -p "$DEST"
 
 # pure-Python dependencies the device image may lack: the carried wheels, installed offline
-# into /tmp/site as benchmarks/device_studies.sh does (skipped when everything imports)
+# into /tmp/site by benchmarks/device_env.sh (skipped when everything imports)
 [ -d /tmp/site ] && export PYTHONPATH="/tmp/site:$PYTHONPATH"
 if ! $PY -c "import shapely, dask, distributed, xarray, zarr, tqdm, yaml" 2>/dev/null \
    && [ -d .whl ]; then
   echo "installing the carried wheels into /tmp/site"
-  $PY -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-    --target /tmp/site .whl/*.whl || echo "warning: offline install failed"
-  export PYTHONPATH="/tmp/site:$PYTHONPATH"
+  source benchmarks/device_env.sh
 fi
 $PY - <<'PY' || echo "warning: CuPy does not see a GPU"
 import cupy, numpy

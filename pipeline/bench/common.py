@@ -24,7 +24,18 @@ import numpy as np
 
 from ..backend import device_name, get_namespace, synchronize
 
-__all__ = ["Context", "row", "timed", "describe_device", "cpu_model"]
+__all__ = ["Context", "row", "timed", "describe_device", "cpu_model", "ROOT", "subprocess_env"]
+
+#: The repository root (the studies and the package live under it).
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def subprocess_env() -> dict:
+    """The environment for a bench subprocess: the repository first on PYTHONPATH, the rest
+    kept (the GPU machine's offline wheels live there)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
 
 
 def cpu_model() -> str:

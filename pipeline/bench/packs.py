@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from ..errors import PackingError
-from .common import Context, repeats_for, row, timed
+from .common import ROOT, Context, repeats_for, row, subprocess_env, timed
 
 __all__ = ["bench_penetrable", "bench_impenetrable", "bench_overlap", "bench_large",
            "max_overlap"]
@@ -235,16 +235,6 @@ print(json.dumps({"seconds": t, "steps": int(p.info.get("steps", 0)), "n": p.n_p
 """
 
 
-def _env_with(root) -> dict:
-    """The environment with the repository first on PYTHONPATH (keeping the rest: the GPU
-    machine's offline wheels live there)."""
-    import os  # noqa: PLC0415
-
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(root) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
 def bench_large(ctx: Context) -> list[dict]:
     """DEM of N = 10^4 squares at phi 0.7 (box 529.6): the scaling case (GPU target 60 s).
 
@@ -265,13 +255,12 @@ def bench_large(ctx: Context) -> list[dict]:
     if limit < 20.0:
         return [row("dem-exact", setting, math.nan, math.nan, "", "",
                     note="skipped: not enough budget left")]
-    root = Path(__file__).resolve().parents[2]
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "pack.npz")
         try:
             proc = subprocess.run([sys.executable, "-c", _LARGE, ctx.backend, str(N), out],
                                   capture_output=True, text=True, timeout=limit,
-                                  cwd=str(root), env=_env_with(root))
+                                  cwd=str(ROOT), env=subprocess_env())
         except subprocess.TimeoutExpired:
             return [row("dem-exact", setting, math.nan, math.nan, "", "", headline=head,
                         target_seconds=60.0 if head else math.nan,

@@ -18,22 +18,19 @@ import tempfile
 import time
 from pathlib import Path
 
-from .common import Context, row
+from .common import ROOT, Context, row, subprocess_env
 
 __all__ = ["bench_studies", "bench_memory"]
 
-ROOT = Path(__file__).resolve().parents[2]
 STUDIES = ("fraction", "shape")
 #: Rough seconds of a full study (for the budget), CPU 2 cores and one GPU.
 ESTIMATE = {"fraction": (900.0, 120.0), "shape": (1800.0, 200.0)}
 
 
 def _run_cli(args, timeout):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "pipeline", *args], capture_output=True,
-                          text=True, timeout=timeout, env=env, cwd=str(ROOT))
+                          text=True, timeout=timeout, env=subprocess_env(), cwd=str(ROOT))
     return time.perf_counter() - t0, proc
 
 
@@ -178,8 +175,7 @@ def bench_memory(ctx: Context) -> list[dict]:
     if ctx.quick:
         cases = [("quickstart", "")]
     out = []
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env = subprocess_env()
     mem = _machine_memory()
     for name, key in cases:
         if not ctx.affordable(120.0 if not ctx.quick else 10.0):

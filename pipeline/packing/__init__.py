@@ -24,7 +24,7 @@ from ..configuration import Packing
 from ..errors import InvalidParameter
 from ..options import ImpenetrableOptions, PenetrableOptions
 from ..shapes import Shape
-from .dem import pack_impenetrable
+from .dem import dem_count, pack_impenetrable
 from .limits import max_fraction
 from .penetrable import boolean_count, pack_penetrable
 
@@ -175,8 +175,9 @@ def pack(shape: Shape, phi: float, box: float = 100.0, packing: str = "penetrabl
         result = pack_penetrable(shape, phi, box, rng, xp, opts)
     else:
         opts = _options(ImpenetrableOptions, options)
-        n = int(round(phi * box**2 / shape.area))
-        xp, why = _dispatch(xp, n, 0 if opts.overlap == "sampled" else opts.gpu_min_particles)
+        # the sampled overlap (10^6 points per pair) always pays on the GPU
+        gpu_min = 0 if opts.overlap == "sampled" else opts.gpu_min_particles
+        xp, why = _dispatch(xp, dem_count(shape, phi, box), gpu_min)
         result = pack_impenetrable(shape, phi, box, rng, xp, opts)
     info = dict(result.info)
     info["backend"] = backend_name(xp)

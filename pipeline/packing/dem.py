@@ -229,6 +229,11 @@ def true_overlaps(xp, shape: Shape, x, y, angle, box: float):
     return int((~sep).sum()), float(gap.min())
 
 
+def dem_count(shape: Shape, phi: float, box: float) -> int:
+    """Particles of an impenetrable pack, ``N = round(phi box^2 / A)``."""
+    return int(round(phi * box**2 / shape.area))
+
+
 def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Generator, xp,
                       opts: ImpenetrableOptions) -> Packing:
     """Relax random overlapping poses with the paper's DEM until no pair overlaps.
@@ -253,7 +258,7 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
         contact model.
     """
     t0 = time.perf_counter()
-    N = int(round(phi * box**2 / shape.area))
+    N = dem_count(shape, phi, box)
     if N < 1:
         raise InvalidParameter("phi", phi, f"gives N = 0 particles in a box of {box:g}")
     limit = max_fraction(shape)
