@@ -9,7 +9,9 @@ Every case is packed on the chosen backend, then checked independently with shap
   circumscribed 2048-gon unions (curved shapes).
 
 Options: ``--only fig4,table5,...`` picks groups, ``--highest`` adds the highest-fraction
-search, ``--json FILE`` writes the rows, ``--backend`` as in :func:`pipeline.packing.pack`.
+search, ``--json FILE`` writes the rows, ``--backend`` as in :func:`pipeline.packing.pack`, and
+``--gpu-min-particles N`` overrides the packers' option (0: a GPU request packs every case
+on the GPU; by default small packs run on the host, see ``info["dispatch"]``).
 """
 
 from __future__ import annotations
@@ -168,11 +170,15 @@ def main(argv=None) -> int:
     ap.add_argument("--backend", default="numpy")
     ap.add_argument("--no-check", action="store_true")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--gpu-min-particles", type=int, default=None,
+                    help="passed to pack (0: a GPU request packs every case on the GPU)")
     args = ap.parse_args(argv)
     groups = cases()
     rows = []
     for g in args.only.split(","):
         for c in groups[g]:
+            if args.gpu_min_particles is not None:
+                c = (*c[:4], {**c[4], "gpu_min_particles": args.gpu_min_particles})
             r = run_case(*c, backend=args.backend, check=not args.no_check)
             r["group"] = g
             rows.append(r)
@@ -180,12 +186,13 @@ def main(argv=None) -> int:
     imp = [r for r in rows if r["packing"] == "impenetrable"]
     pen = [r for r in rows if r["packing"] == "penetrable"]
     if imp:
-        print(_table(imp, ["group", "case", "N", "phi", "steps", "seconds", "cpu_seconds",
-                           "switch", "psi6", "psi6_local", "min_gap", "max_overlap"]))
+        print(_table(imp, ["group", "case", "N", "phi", "backend", "steps", "seconds",
+                           "cpu_seconds", "switch", "psi6", "psi6_local", "min_gap",
+                           "max_overlap"]))
     if pen:
         print()
-        print(_table(pen, ["case", "N", "phi", "seconds", "cpu_seconds", "proposals", "checks",
-                           "error_bound", "exact_lo", "exact_hi", "in_window"]))
+        print(_table(pen, ["case", "N", "phi", "backend", "seconds", "cpu_seconds", "proposals",
+                           "checks", "error_bound", "exact_lo", "exact_hi", "in_window"]))
     high = []
     if args.highest:
         for shape in (Disk(), RegularPolygon(3), RegularPolygon(4), RegularPolygon(5),
