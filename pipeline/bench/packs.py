@@ -224,7 +224,11 @@ import json, sys, time, numpy as np, pipeline as pl
 backend, N, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 shape = pl.RegularPolygon(4)
 box = (N * shape.area / 0.7) ** 0.5
-pl.pack(shape, 0.3, box=30.0, packing="impenetrable", seed=0, backend=backend)  # warm-up
+# warm-up: box 80 (N 98) takes the cell-list path, so every kernel the timed pack launches
+# is compiled here (CuPy compiles each on first use: ~12 s on a fresh machine, see
+# docs/packing.md); the cold figure is benchmarks/gpu_dem_profile.py's first run
+pl.pack(shape, 0.3, box=80.0, packing="impenetrable", seed=0, backend=backend,
+        gpu_min_particles=0)
 t0 = time.perf_counter()
 # the GPU scaling case: forced onto the GPU for a GPU backend (gpu_min_particles = 0)
 p = pl.pack(shape, 0.7, box=box, packing="impenetrable", seed=1, backend=backend,
