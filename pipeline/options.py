@@ -147,15 +147,17 @@ class ImpenetrableOptions:
         to the noise (<= 0.001) for every shape tried at phi 0.2-0.8, with 3-10x fewer
         steps. Much stronger drag (~2) freezes the clusters of the random start instead, as
         strong contact damping does.
-    gpu_min_particles : int
+    gpu_min_particles : int or None
         With a GPU backend and ``overlap: exact``, packs of fewer particles run on the host's
-        NumPy. A DEM step is ~600 small array operations, launch-bound on a GPU, and with
-        the background drag a pack takes only ~100-500 steps: measured, the host is faster
-        at N 407 (1.2 s against 5.1 s forced onto an H200, pentagons phi 0.8) and still at
-        N 10^4 (squares phi 0.7: 17 s on 2 CPU cores, 31 s on the H200). The crossover
-        above 10^4 is not measured yet; 20 000 keeps every measured case where it ran
-        fastest. ``sampled`` overlaps always use the GPU (10^6 points per pair). 0 forces
-        the GPU.
+        NumPy. A DEM step is ~600 small array operations, launch-bound on a GPU: measured on
+        an H100 with its kernels compiled, 12 ms per step for polygons and 35 ms for curved
+        shapes at any N up to 10^4, while the host's NumPy takes ~10 us (polygons) and
+        ~120 us (curved shapes, windowed clipping of 64-gons) per particle and step
+        (``benchmarks/gpu_dem_crossover.py``; docs/packing.md). None (the default) takes
+        the measured crossover with some margin: 2000 for contact polygons of at most 8
+        vertices (the GPU was 1.7-2x faster there, 9-10x at 10^4), 500 for curved shapes
+        (1.4x, 37x at 10^4). ``sampled`` overlaps always use the GPU (10^6 points per pair).
+        0 forces the GPU.
     """
 
     overlap: str = "exact"
@@ -177,7 +179,7 @@ class ImpenetrableOptions:
     patience: int = 20_000
     normal: str = "auto"
     switch_after: int = 300
-    gpu_min_particles: int = 20_000
+    gpu_min_particles: int | None = None
     drag: float = 0.6
 
 
