@@ -147,17 +147,14 @@ class ImpenetrableOptions:
         to the noise (<= 0.001) for every shape tried at phi 0.2-0.8, with 3-10x fewer
         steps. Much stronger drag (~2) freezes the clusters of the random start instead, as
         strong contact damping does.
-    gpu_min_particles : int or None
+    gpu_min_particles : int
         With a GPU backend and ``overlap: exact``, packs of fewer particles run on the host's
-        NumPy. A DEM step is ~600 small array operations, launch-bound on a GPU: measured on
-        an H100 with its kernels compiled, 12 ms per step for polygons and 35 ms for curved
-        shapes at any N up to 10^4, while the host's NumPy takes ~10 us (polygons) and
-        ~120 us (curved shapes, windowed clipping of 64-gons) per particle and step
-        (``benchmarks/gpu_dem_crossover.py``; docs/packing.md). None (the default) takes
-        the measured crossover with some margin: 2000 for contact polygons of at most 8
-        vertices (the GPU was 1.7-2x faster there, 9-10x at 10^4), 500 for curved shapes
-        (1.4x, 37x at 10^4). ``sampled`` overlaps always use the GPU (10^6 points per pair).
-        0 forces the GPU.
+        NumPy. A DEM step is ~600 small array operations, launch-bound on a GPU: on an H100
+        with its kernels compiled, ~12 ms per step for polygons and ~35 ms for curved shapes
+        at any N up to 10^4. Whole packs at phi 0.7 (``benchmarks/gpu_dem_crossover.py``,
+        docs/packing.md): the host is faster up to N 1000, the GPU 1.8-2x faster at 2000 and
+        ~10x at 10^4 (squares 1.7 s against 19 s, super-ellipses 4.9 s against 46 s).
+        ``sampled`` overlaps always use the GPU (10^6 points per pair). 0 forces the GPU.
     """
 
     overlap: str = "exact"
@@ -179,7 +176,7 @@ class ImpenetrableOptions:
     patience: int = 20_000
     normal: str = "auto"
     switch_after: int = 300
-    gpu_min_particles: int | None = None
+    gpu_min_particles: int = 2000
     drag: float = 0.6
 
 

@@ -22,12 +22,7 @@ from pipeline.packing.contacts import (
     superellipses_separated,
     windowed_overlap,
 )
-from pipeline.packing.dem import (
-    _exact_overlaps,
-    contact_model,
-    containment_scale,
-    dem_gpu_min_particles,
-)
+from pipeline.packing.dem import _exact_overlaps, contact_model, containment_scale
 from pipeline.packing.sampled import sampled_overlap
 
 PENT = pl.RegularPolygon(sides=5, d_eq=5.0)
@@ -332,14 +327,8 @@ def test_gpu_requests_for_small_packs_run_on_the_host(monkeypatch):
     assert packing._dispatch(gpu, 10_000, 1000) == (gpu, "")
     assert packing._dispatch(gpu, 407, 0) == (gpu, "")          # forced
     assert packing._dispatch(np, 10, 1000) == (np, "")           # a NumPy request stays
-    # the default follows the two overlap paths' measured crossovers (docs/packing.md)
-    assert ImpenetrableOptions().gpu_min_particles is None
-    thresh = lambda shape, **o: dem_gpu_min_particles(shape, ImpenetrableOptions(**o))  # noqa: E731
-    assert thresh(SQUARE) == thresh(pl.RegularPolygon(8)) == 2000
-    assert thresh(pl.RegularPolygon(12)) == thresh(SE) == thresh(pl.Disk()) == 500
-    assert thresh(SE, polygon_vertices=8) == 2000
-    assert thresh(SE, overlap="sampled") == thresh(SE, overlap="sampled", gpu_min_particles=9) == 0
-    assert thresh(SQUARE, gpu_min_particles=7) == 7
+    # the measured crossover of whole packs (docs/packing.md)
+    assert ImpenetrableOptions().gpu_min_particles == 2000
     with pytest.raises(InvalidParameter, match="gpu_min_particles"):
         pl.pack(SQUARE, 0.3, box=30.0, packing="impenetrable", gpu_min_particles=-1)
 

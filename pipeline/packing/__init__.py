@@ -24,7 +24,7 @@ from ..configuration import Packing
 from ..errors import InvalidParameter
 from ..options import ImpenetrableOptions, PenetrableOptions
 from ..shapes import Shape
-from .dem import dem_count, dem_gpu_min_particles, pack_impenetrable
+from .dem import dem_count, pack_impenetrable
 from .limits import max_fraction
 from .penetrable import boolean_count, pack_penetrable
 
@@ -63,7 +63,7 @@ _CHECKS = {
     "patience": (lambda v: v >= 1, "an integer >= 1"),
     "normal": (lambda v: v in ("auto", "centres", "area"), "'auto', 'centres' or 'area'"),
     "switch_after": (lambda v: v >= 1, "an integer >= 1"),
-    "gpu_min_particles": (lambda v: v is None or v >= 0, "None or an integer >= 0"),
+    "gpu_min_particles": (lambda v: v >= 0, "an integer >= 0"),
 }
 
 
@@ -176,7 +176,8 @@ def pack(shape: Shape, phi: float, box: float = 100.0, packing: str = "penetrabl
         result = pack_penetrable(shape, phi, box, rng, xp, opts)
     else:
         opts = _options(ImpenetrableOptions, options)
-        gpu_min = dem_gpu_min_particles(shape, opts)
+        # the sampled overlap (10^6 points per pair) always pays on the GPU
+        gpu_min = 0 if opts.overlap == "sampled" else opts.gpu_min_particles
         xp, why = _dispatch(xp, dem_count(shape, phi, box), gpu_min)
         result = pack_impenetrable(shape, phi, box, rng, xp, opts)
     info = dict(result.info)

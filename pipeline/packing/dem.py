@@ -229,18 +229,6 @@ def true_overlaps(xp, shape: Shape, x, y, angle, box: float):
     return int((~sep).sum()), float(gap.min())
 
 
-def dem_gpu_min_particles(shape: Shape, opts: ImpenetrableOptions) -> int:
-    """Particles from which a GPU request runs the DEM on the GPU (``opts.gpu_min_particles``,
-    or by default the measured crossover: 2000 for contact polygons of <= 8 vertices, whose
-    overlap is one slab clip per pair, 500 for the windowed clipping of curved shapes)."""
-    if opts.overlap == "sampled":
-        return 0                          # 10^6 points per pair: always the GPU
-    if opts.gpu_min_particles is not None:
-        return int(opts.gpu_min_particles)
-    V = shape.sides if isinstance(shape, RegularPolygon) else opts.polygon_vertices
-    return 2000 if V <= 8 else 500        # the two paths of _exact_overlaps
-
-
 def dem_count(shape: Shape, phi: float, box: float) -> int:
     """Particles of an impenetrable pack, ``N = round(phi box^2 / A)``."""
     return int(round(phi * box**2 / shape.area))
