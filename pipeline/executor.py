@@ -111,7 +111,8 @@ def connect(spec: ClusterSpec, *, scheduler: str | None = None, workers: int | N
                 raise ClusterError("cluster.kind = 'cuda' needs dask-cuda: "
                                    "pip install dask-cuda") from None
             # one worker per GPU, each advertising GPU=1 so cupy tasks claim a whole device
-            options = {"resources": {"GPU": 1}, **spec.options}
+            options = {"resources": {"GPU": 1}, "preload": ["pipeline._worker_setup"],
+                       **spec.options}
             cluster = LocalCUDACluster(**options)
             client = Client(cluster, timeout=timeout)
             desc = "LocalCUDACluster"
@@ -126,7 +127,9 @@ def connect(spec: ClusterSpec, *, scheduler: str | None = None, workers: int | N
             # scheduler and log a CommClosedError traceback at ERROR level (seen in CI),
             # which would break the one-line error output; task errors are reported by the
             # pipeline itself. `cluster: {options: {silence_logs: 20}}` brings logs back.
-            kwargs = {"silence_logs": logging.CRITICAL, **kwargs, **spec.options}
+            # preload: the workers ignore a terminal's Ctrl-C (see _worker_setup)
+            kwargs = {"silence_logs": logging.CRITICAL, "preload": ["pipeline._worker_setup"],
+                      **kwargs, **spec.options}
             cluster = LocalCluster(n_workers=n, threads_per_worker=threads, processes=True,
                                    dashboard_address=":0", **kwargs)
             client = Client(cluster, timeout=timeout)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -188,6 +189,32 @@ def test_a_killed_run_resumes_to_the_same_store(tmp_path):
             continue
         np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
     assert (a["status"].values == 1).all()
+
+
+def test_ctrl_c_prints_one_line_and_the_run_resumes(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group, worker processes included."""
+    study = tmp_path / "tiny.yaml"
+    study.write_text(TINY)
+    path = tmp_path / "tiny.zarr"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", "run", str(study), "--store", str(path),
+         "--workers", "2", "--quiet"], cwd=ROOT, env=subprocess_env(PIPELINE_STANDIN_SLEEP=0.4),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while _done(path) < 3 and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["error: interrupted; rerun the same command to resume"]
+    assert 3 <= _done(path) < 16
+    resumed = _run([study, "--store", path, "--workers", "2", "--quiet"])
+    assert resumed.returncode == 0, resumed.stderr
+    assert _done(path) == 16
 
 
 def test_failed_cases_exit_1_and_the_other_commands(tmp_path):
