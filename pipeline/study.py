@@ -54,6 +54,7 @@ import numpy as np
 from . import _validate as chk
 from .errors import InvalidParameter, StudyError
 from .options import ImpenetrableOptions, PenetrableOptions, S2Options, S3Options
+from .packing import OPTION_CHECKS
 from .shapes import make_shape
 
 __all__ = ["StudySpec", "CaseSpec", "ClusterSpec", "load_study", "parse_study", "case_key"]
@@ -328,6 +329,8 @@ def _options(errs, path, raw, cls, section, *, sweep, box=None):
         else:
             def check(e, q, x, types=types, rules=rules):
                 return chk.typed(e, q, x, types, rules)
+        if section in ("penetrable", "impenetrable") and name in OPTION_CHECKS:
+            check = _with_pack_check(check, *OPTION_CHECKS[name])
         if isinstance(v, list) and list not in types:
             if not sweep:
                 errs.append(f"{p} = {chk.show(v)}: must be a single value (outputs are not swept)")
@@ -342,6 +345,23 @@ def _options(errs, path, raw, cls, section, *, sweep, box=None):
         if got is not chk.BAD:
             values[name] = tuple(got) if isinstance(got, list) else got
     return values, tuple(sweeps)
+
+
+def _with_pack_check(check, ok, expected):
+    """``check`` followed by the packer's own check of the value (``OPTION_CHECKS``)."""
+    def both(e, q, x):
+        got = check(e, q, x)
+        if got is chk.BAD:
+            return got
+        try:
+            good = ok(got)
+        except TypeError:
+            good = False
+        if not good:
+            e.append(f"{q} = {chk.show(x)}: must be {expected}")
+            return chk.BAD
+        return got
+    return both
 
 
 def _build(errs, path, cls, values):

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.errors import StudyError
+from pipeline.errors import InvalidParameter, StudyError
 from pipeline.options import ImpenetrableOptions, PenetrableOptions, S2Options, S3Options
+from pipeline.shapes import Disk
 from pipeline.study import case_key, case_seed, load_study, parse_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
@@ -208,6 +209,33 @@ def test_option_sections_follow_the_dataclasses():
         for f in fields(cls):
             got = problems("\n".join(lines + [f"outputs: {{{name}: {{{f.name}: {{a: 1}}}}}}"]))
             assert got[0].startswith(f"outputs.{name}.{f.name}"), got
+
+
+def test_the_packers_refusals_are_made_at_validation():
+    """A value the packer would refuse fails the study before any case runs (exit code 2),
+    not every case at run time: each key of ``OPTION_CHECKS`` with a value it refuses."""
+    from pipeline.packing import OPTION_CHECKS, pack
+
+    bad = {"max_attempts": 0, "sweeps": -1, "window": 1.5, "mix_window": -1,
+           "rows_per_d_eq": 2, "batch": 0, "check_vertices": 8, "chain_vertices": 4,
+           "max_proposals_per_update": 0, "max_checks": 0, "overlap": "guess",
+           "polygon_vertices": 6, "sample_points": 8, "k_n": 0, "k_t": -1, "gamma_n": -1,
+           "gamma_t": -1, "damping": -1, "mu": -1, "dt": 0, "dt_fraction": 0.3,
+           "max_steps": -1, "density": 0, "margin": 0.5, "skin": 0, "check_every": 0,
+           "patience": 0, "normal": "sideways", "switch_after": 0, "gpu_min_particles": -3}
+    assert set(bad) == set(OPTION_CHECKS)         # a new check needs a bad value here
+    names = {"penetrable": {f.name for f in fields(PenetrableOptions)},
+             "impenetrable": {f.name for f in fields(ImpenetrableOptions)}}
+    for key, value in bad.items():
+        for section in (s for s in names if key in names[s]):
+            got = problems(f"study: b\nshapes: [{{disk: {{}}}}]\n{section}: {{{key}: {value}}}")
+            assert len(got) == 1 and got[0].startswith(f"{section}.{key} = "), got
+            with pytest.raises(InvalidParameter, match=key):   # the packer agrees
+                pack(Disk(), 0.2, box=30.0, packing=section, **{key: value})
+    # swept values are checked one by one
+    got = problems("study: b\nshapes: [{disk: {}}]\nimpenetrable: {dt_fraction: [0.05, 0.3]}")
+    assert got == ["impenetrable.dt_fraction[1] = 0.3: must be a number in (0, 0.15] "
+                   "(stability)"]
 
 
 def test_yaml_details():

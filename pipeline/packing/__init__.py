@@ -32,8 +32,9 @@ __all__ = ["pack", "max_fraction", "boolean_count", "PACKINGS"]
 
 PACKINGS = ("penetrable", "impenetrable")
 
-# option name -> (check, what is expected); applied to the options of either kind
-_CHECKS = {
+#: option name -> (check, what is expected); applied to the options of either kind, by
+#: pack() and by the study validator (so a study is refused before any case runs)
+OPTION_CHECKS = {
     "max_attempts": (lambda v: v >= 1, "an integer >= 1"),
     "sweeps": (lambda v: v >= 0, "a number >= 0"),
     "window": (lambda v: 0 < v <= 1, "a number in (0, 1]"),
@@ -75,7 +76,7 @@ def _options(cls, given: dict):
                 key, given[key], f"is not an option of {cls.__name__} "
                 f"(options: {', '.join(sorted(names))})")
     for key, value in given.items():
-        check, expected = _CHECKS.get(key, (None, None))
+        check, expected = OPTION_CHECKS.get(key, (None, None))
         if check is None:
             continue
         try:
