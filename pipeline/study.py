@@ -587,6 +587,7 @@ def parse_study(text: str, source: str = "<study>") -> StudySpec:
     if not errs:  # cases need every section valid
         cases = _expand(errs, name, seed, box, d_eq, replicates, packings, phis, shapes,
                         pack_opts, sweeps, outputs)
+        _reachable(errs, cases, phis)
     if errs:
         head = errs[0] if len(errs) == 1 else f"{len(errs)} problems: " + "; ".join(errs)
         exc = StudyError(f"{source}: {head}")
@@ -617,6 +618,30 @@ def parse_study(text: str, source: str = "<study>") -> StudySpec:
         backend=backend, cluster=cluster, cases=tuple(cases), text=text, source=source,
         normalized=normalized, hash=digest,
     )
+
+
+def _reachable(errs, cases, phis) -> None:
+    """Refuse impenetrable cases the DEM cannot pack (phi at or above the shape's densest
+    packing, a box too small for its cell list): :func:`pipeline.packing.dem.check_request`,
+    once per distinct shape, phi and options."""
+    from .packing.dem import check_request  # noqa: PLC0415 - the packer, only when needed
+
+    seen, reported = set(), set()
+    for c in cases:
+        sig = (c.family, c.sides, c.kappa, c.m, c.phi_target, c.options)
+        if c.packing != "impenetrable" or sig in seen:
+            continue
+        seen.add(sig)
+        shape = c.shape()
+        try:
+            check_request(shape, c.phi_target, c.box, ImpenetrableOptions(**dict(c.options)))
+        except InvalidParameter as exc:
+            where = (f"phi[{phis.index(c.phi_target)}] = {c.phi_target:g}" if exc.name == "phi"
+                     else f"{exc.name} = {exc.value:g}")
+            msg = f"{where} (impenetrable {shape.label}): {exc.reason}"
+            if msg not in reported:
+                reported.add(msg)
+                errs.append(msg)
 
 
 def _sweep_view(opts, sweeps) -> dict:

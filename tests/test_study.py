@@ -238,6 +238,22 @@ def test_the_packers_refusals_are_made_at_validation():
                    "(stability)"]
 
 
+def test_impenetrable_requests_the_dem_cannot_meet_are_refused_at_validation():
+    base = "study: b\nshapes: [{polygon: {sides: [4, 5]}}]\n"
+    got = problems(base + "phi: [0.5, 0.95]\npacking: impenetrable")
+    assert got == ["phi[1] = 0.95 (impenetrable pentagon): exceeds 0.9213, the densest "
+                   "packing of pentagon (see pipeline.packing.limits)"]   # squares tile
+    # the particle count's rounding in a small box: 6 pentagons fill 0.974 of box 11
+    got = problems(base + "phi: 0.9\nbox: 11\noutputs: {s2: {r_max: 5}}\n"
+                   "packing: impenetrable")
+    assert len(got) == 2 and "gives N = 6 particles in a box of 11" in got[1]
+    assert got[0].startswith("box = 11 (impenetrable square): must exceed 13.55")
+    # the same fractions are fine for the Boolean model
+    assert len(study(base + "phi: [0.5, 0.95]\npacking: penetrable").cases) == 4
+    assert len(study(base + "phi: 0.9\nbox: 11\noutputs: {s2: {r_max: 5}}\n"
+                 "packing: penetrable").cases) == 2
+
+
 def test_yaml_details():
     # YAML 1.2 exponent floats (PyYAML alone reads 1e-3 as a string)
     s = study("study: y\nshapes: [{disk: {}}]\npenetrable: {tolerance: 1e-3}\n")

@@ -229,6 +229,41 @@ def true_overlaps(xp, shape: Shape, x, y, angle, box: float):
     return int((~sep).sum()), float(gap.min())
 
 
+def check_request(shape: Shape, phi: float, box: float, opts: ImpenetrableOptions):
+    """Refuse a request the DEM cannot meet, before any work (also run by the study
+    validator, so such a study fails with exit code 2 instead of failing its cases).
+
+    Returns
+    -------
+    N : int
+        Particles.
+    model : ContactModel
+
+    Raises
+    ------
+    InvalidParameter
+        ``phi`` gives no particle, or reaches the densest packing of the shape
+        (:func:`~.limits.max_fraction`); ``box`` is too small for the cell list.
+    """
+    N = dem_count(shape, phi, box)
+    if N < 1:
+        raise InvalidParameter("phi", phi, f"gives N = 0 particles in a box of {box:g}")
+    limit = max_fraction(shape)
+    got = N * shape.area / box**2
+    if got >= limit:
+        why = "exceeds" if phi >= limit else (
+            f"gives N = {N} particles in a box of {box:g}, a fraction of {got:.4f}, which "
+            "reaches")
+        raise InvalidParameter(
+            "phi", phi, f"{why} {limit:.4f}, the densest packing of {shape.label} "
+            "(see pipeline.packing.limits)")
+    model = contact_model(shape, opts)
+    if 2.0 * model.radius + opts.skin >= 0.5 * box:
+        raise InvalidParameter("box", box, f"must exceed {2 * (2 * model.radius + opts.skin):.4g}"
+                               " (twice the contact cutoff plus skin) for the DEM")
+    return N, model
+
+
 def dem_count(shape: Shape, phi: float, box: float) -> int:
     """Particles of an impenetrable pack, ``N = round(phi box^2 / A)``."""
     return int(round(phi * box**2 / shape.area))
@@ -258,18 +293,7 @@ def pack_impenetrable(shape: Shape, phi: float, box: float, rng: np.random.Gener
         contact model.
     """
     t0 = time.perf_counter()
-    N = dem_count(shape, phi, box)
-    if N < 1:
-        raise InvalidParameter("phi", phi, f"gives N = 0 particles in a box of {box:g}")
-    limit = max_fraction(shape)
-    if N * shape.area / box**2 >= limit:
-        raise InvalidParameter(
-            "phi", phi, f"exceeds {limit:.4f}, the densest packing of {shape.label} "
-            "(see pipeline.packing.limits)")
-    model = contact_model(shape, opts)
-    if 2.0 * model.radius + opts.skin >= 0.5 * box:
-        raise InvalidParameter("box", box, f"must exceed {2 * (2 * model.radius + opts.skin):.4g}"
-                               " (twice the contact cutoff plus skin) for the DEM")
+    N, model = check_request(shape, phi, box, opts)
     u = rng.random((N, 3))
     x = xp.asarray(u[:, 0] * box)
     y = xp.asarray(u[:, 1] * box)
