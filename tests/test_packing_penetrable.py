@@ -100,6 +100,7 @@ def test_loose_tolerance_accepts_the_prior_draw():
     (dict(tolerance=-1e-3), "tolerance"),
     (dict(tolerance=0.3), "tolerance"), (dict(colour="red"), "colour"), (dict(batch=0), "batch"),
     (dict(packing="soft"), "packing"), (dict(box=5.0), "box"), (dict(seed="x"), "seed"),
+    (dict(seed=-1), "seed"), (dict(seed=True), "seed"),
 ])
 def test_impossible_requests_raise_invalid_parameter(kw, name):
     args = dict(shape=SQUARE, phi=0.5, box=30.0, seed=1, tolerance=1e-3)
