@@ -122,15 +122,34 @@ def run_case(case: CaseSpec, backend: str = "auto") -> dict:
     return out
 
 
-# Rough per-operation CPU costs (seconds) of the NumPy kernels, for ``check`` only: they
-# order cases and give an order of magnitude, nothing more. Measure with a small study.
+# Rough CPU costs (seconds, one core of the 2-core development machine), for ``check``
+# only: they order cases and give the order of magnitude. Fitted on 2026-12-13 to the
+# paper's cases with the default options (docs/packing.md "Results": DEM seconds per
+# particle and step, steps against phi; the penetrable chain per particle at Table 5).
 _COST = {
-    "penetrable_per_particle": 2e-4,   # draw + raster S1 of one grain, per attempt
-    "dem_per_particle_step": 2e-6,     # one DEM step of one grain (contacts included)
-    "dem_steps": 2e3,                  # typical steps to remove all overlaps
-    "fft_per_pixel": 1e-7,             # one raster + FFT pass, per pixel
-    "s3_fft_passes_per_point": 2.0,    # FFT passes per (r1, theta) pair of S3
+    "penetrable_per_particle": 2.5e-3,  # Gibbs chain + exact check, per particle
+    "dem_polygon": 6e-6,                # one DEM step of one polygon (<= 8 sides), phi 0.5
+    "dem_curved": 1.1e-5,               # the same for a disk / ellipse (64-gon clipping)
+    "dem_steps": 160.0,                 # steps to remove all overlaps at high phi
+    "case_overhead": 0.05,              # set-up and the final certificate
+    "fft_per_pixel": 1e-7,              # one raster + FFT pass, per pixel
+    "s3_fft_passes_per_point": 2.0,     # FFT passes per (r1, theta) pair of S3
 }
+
+
+def _dem_seconds(case: CaseSpec) -> float:
+    """DEM CPU time: N x steps(phi) x cost per particle and step (shape, phi)."""
+    n, phi = case.expected_particles, case.phi_target
+    if case.family == "polygon" and case.sides <= 8:
+        per = _COST["dem_polygon"]
+    else:
+        per = _COST["dem_curved"]
+        if case.family == "superellipse":
+            # squarer shapes need wider clipping windows; elongated ones many more steps
+            # (ellipse kappa 5: 545 steps and the area normal, ~25x a disk)
+            per *= (1 + 2 * abs(math.log10(case.m))) * (1 + 0.25 * (case.kappa - 1) ** 3)
+    steps = _COST["dem_steps"] * (1 - math.exp(-phi / 0.25))
+    return _COST["case_overhead"] + n * steps * per * (0.5 + 2 * phi**2)
 
 
 def estimate_seconds(case: CaseSpec) -> float:
@@ -139,16 +158,14 @@ def estimate_seconds(case: CaseSpec) -> float:
     Returns
     -------
     float
-        Seconds on one CPU core; a GPU is typically 10-100 times faster.
+        Seconds on one CPU core. On a GPU worker S2 and S3 run ~10-20x faster; packs
+        below ``gpu_min_particles`` run on the host either way (BENCHMARKS.md).
     """
     n = case.expected_particles
     if case.packing == "penetrable":
-        tol = dict(case.options).get("tolerance", 1e-4)
-        # the accepted fraction's spread is ~0.4 d_eq/box: attempts grow as spread/tolerance
-        attempts = max(1.0, 0.4 * case.d_eq / case.box / max(tol, 1e-12))
-        cost = n * _COST["penetrable_per_particle"] * min(attempts, 1e4)
+        cost = _COST["case_overhead"] + n * _COST["penetrable_per_particle"]
     else:
-        cost = n * _COST["dem_per_particle_step"] * _COST["dem_steps"] * (1 + 4 * case.phi_target)
+        cost = _dem_seconds(case)
     if case.s2 is not None:
         pixels = (case.box / case.d_eq * case.s2.resolution) ** 2
         cost += 3 * pixels * math.log2(max(pixels, 2)) * _COST["fft_per_pixel"] / 20
