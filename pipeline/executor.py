@@ -36,6 +36,7 @@ from collections.abc import Callable, Iterable
 
 from .backend import get_namespace
 from .errors import PipelineError, StoreError
+from .runlock import run_lock
 from .study import ClusterSpec
 
 __all__ = ["run_study", "run_cases", "connect", "ClusterError", "gpu_resources", "default_window",
@@ -326,11 +327,20 @@ def run_study(study, store: str | None = None, *, backend: str | None = None,
         and spec.cluster.kind == "local"
     if backend == "cupy" and local:
         get_namespace("cupy")  # BackendUnavailable now rather than one failure per case
+    with run_lock(path, f"run {spec.name}"):  # one run per store (StoreError if busy)
+        _run_locked(spec, path, layout, backend, scheduler, workers, task, progress, client)
+    return st.open_study(path)
+
+
+def _run_locked(spec, path, layout, backend, scheduler, workers, task, progress, client):
+    """:func:`run_study` under the store's lock: run the pending cases into the store."""
+    from . import store as st  # noqa: PLC0415
+
     status = st.read_status(path) if st.exists(path) else None
     todo = [c for c in spec.cases if status is None or status[c.index] != st.STATUS["done"]]
     if not todo:
         st.append_history(path, f"run: all {len(spec.cases)} cases already done")
-        return st.open_study(path)
+        return
 
     def write(case, outcome):
         if outcome["ok"]:
@@ -366,4 +376,3 @@ def run_study(study, store: str | None = None, *, backend: str | None = None,
             outcome = f"{counts['done']} done, {counts['failed']} failed"
         finally:
             st.set_history(path, index, f"{line} -> {outcome} in {time.time() - start:.1f} s")
-    return st.open_study(path)
