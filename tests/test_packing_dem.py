@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -359,3 +360,40 @@ def test_impenetrable_packs_have_no_large_scale_density_excess(shape):
         p = pl.pack(shape, 0.5, box=100.0, packing="impenetrable", seed=seed, backend="numpy")
         excess.append(np.mean(pl.s2(p, r, resolution=16, backend="numpy") - p.phi**2))
     assert abs(np.mean(excess)) < 0.003
+
+
+@pytest.mark.parametrize("W, H", [(3, 5), (4, 6), (8, 10), (13, 15), (64, 66)])
+def test_compiled_clipping_equals_the_array_form_bit_for_bit(W, H):
+    """The numba loop (the host's default) against the NumPy form CuPy runs: identical
+    results, parallel and blocking half-planes included, so packs do not depend on it."""
+    from pipeline.packing._clip_numba import compiled
+    from pipeline.packing.contacts import _clip_terms_xp
+
+    loop = compiled()
+    if loop is None:
+        pytest.skip("numba is not installed (or PIPELINE_NUMBA=0)")
+    rng = np.random.default_rng(W)
+    B = 500
+    ax, ay, bx, by = (rng.normal(size=(B, W)) for _ in range(4))
+    phi = rng.uniform(0, 2 * np.pi, (B, H))
+    hnx, hny, hc = np.cos(phi), np.sin(phi), rng.normal(2.0, 1.0, (B, H))  # mostly kept
+    hnx[:, 0], hny[:, 0] = 0.0, 0.0                      # degenerate: blocked where hc < 0
+    hnx[::7, 1], hny[::7, 1] = by[::7, 0] - ay[::7, 0], ax[::7, 0] - bx[::7, 0]  # along edge 0
+    ref = _clip_terms_xp(np, ax, ay, bx, by, hnx, hny, hc)
+    got = loop(ax, ay, bx, by, hnx, hny, hc)
+    assert (ref[0] == 0).any() and (ref[0] != 0).any()   # both clipped-away and kept pieces
+    for r, g in zip(ref, got, strict=True):
+        np.testing.assert_array_equal(r, g)
+
+
+def test_a_pack_is_the_same_with_and_without_numba(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, pipeline as pl; p = pl.pack(pl.SuperEllipse(1.5, 1.5), 0.6, "
+            "box=30.0, packing='impenetrable', seed=3, backend='numpy'); "
+            f"np.save({str(tmp_path / 'p.npy')!r}, np.stack([p.x, p.y, p.angle]))")
+    env = {**os.environ, "PIPELINE_NUMBA": "0"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=300)
+    p = pl.pack(SE, 0.6, box=30.0, packing="impenetrable", seed=3, backend="numpy")
+    np.testing.assert_array_equal(np.load(tmp_path / "p.npy"), np.stack([p.x, p.y, p.angle]))

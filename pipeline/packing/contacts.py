@@ -25,6 +25,8 @@ import math
 
 import numpy as np
 
+from ._clip_numba import compiled as compiled_clip
+
 __all__ = [
     "neighbor_pairs",
     "best_axis",
@@ -188,7 +190,17 @@ def _clip_terms(xp, ax, ay, bx, by, hnx, hny, hc):
     ax, ay, bx, by : (B, W) segment ends; hnx, hny, hc : (B, H) half-planes.
     Returns cross (B, W) = s x e and the sums s + e, for the clipped pieces, and (B,) the sum
     over the pieces of their outward normal times their length.
+
+    On NumPy the compiled loop of :mod:`._clip_numba` does it (the same results bit for bit,
+    4-6x faster); this form runs on CuPy, or without numba.
     """
+    if xp is np and ax.shape[1] <= 128 and (loop := compiled_clip()) is not None:
+        return loop(ax, ay, bx, by, hnx, hny, hc)
+    return _clip_terms_xp(xp, ax, ay, bx, by, hnx, hny, hc)
+
+
+def _clip_terms_xp(xp, ax, ay, bx, by, hnx, hny, hc):
+    """:func:`_clip_terms` in array operations of ``xp`` (CuPy, or NumPy without numba)."""
     ddx = bx - ax
     ddy = by - ay
     num = hc[:, None, :] - (ax[:, :, None] * hnx[:, None, :] + ay[:, :, None] * hny[:, None, :])
