@@ -124,12 +124,13 @@ def run_case(case: CaseSpec, backend: str = "auto") -> dict:
 
 # Rough CPU costs (seconds, one core of the 2-core development machine), for ``check``
 # only: they order cases and give the order of magnitude. Fitted on 2026-12-13 to the
-# paper's cases with the default options (docs/packing.md "Results": DEM seconds per
-# particle and step, steps against phi; the penetrable chain per particle at Table 5).
+# paper's cases with the default options and the numba clipping
+# (benchmarks/measured/cpu_numba/: DEM seconds per particle and step, steps against phi;
+# the penetrable chain per particle at Table 5).
 _COST = {
     "penetrable_per_particle": 2.5e-3,  # Gibbs chain + exact check, per particle
-    "dem_polygon": 6e-6,                # one DEM step of one polygon (<= 8 sides), phi 0.5
-    "dem_curved": 1.1e-5,               # the same for a disk / ellipse (64-gon clipping)
+    "dem_polygon": 2.7e-6,              # one DEM step of one polygon (<= 8 sides), phi 0.5
+    "dem_curved": 5e-6,                 # the same for a disk / ellipse (64-gon clipping)
     "dem_steps": 160.0,                 # steps to remove all overlaps at high phi
     "case_overhead": 0.05,              # set-up and the final certificate
     "fft_per_pixel": 1e-7,              # one raster + FFT pass, per pixel
@@ -147,7 +148,7 @@ def _dem_seconds(case: CaseSpec) -> float:
         if case.family == "superellipse":
             # squarer shapes need wider clipping windows; elongated ones many more steps
             # (ellipse kappa 5: 545 steps and the area normal, ~25x a disk)
-            per *= (1 + 2 * abs(math.log10(case.m))) * (1 + 0.25 * (case.kappa - 1) ** 3)
+            per *= (1 + 1.5 * abs(math.log10(case.m))) * (1 + 0.2 * (case.kappa - 1) ** 3)
     steps = _COST["dem_steps"] * (1 - math.exp(-phi / 0.25))
     return _COST["case_overhead"] + n * steps * per * (0.5 + 2 * phi**2)
 

@@ -9,8 +9,8 @@ from pathlib import Path
 from pipeline.study import parse_study
 from pipeline.tasks import estimate_seconds
 
-MEASURED = (Path(__file__).resolve().parents[1] / "benchmarks" / "measured" / "gpu_h100_dem"
-            / "report_this_cpu.json")
+MEASURED = (Path(__file__).resolve().parents[1] / "benchmarks" / "measured" / "cpu_numba"
+            / "report_numba.json")
 
 
 def _shape(label: str) -> str:
@@ -32,7 +32,7 @@ def _shape(label: str) -> str:
 
 
 def test_dem_estimates_track_the_measured_paper_cases():
-    """28 DEM packs of Figs. 4 and 7-10 (box 100, this CPU, `pipeline.packing.report`):
+    """28 DEM packs of Figs. 4 and 7-10 (box 100, this CPU with numba, `pipeline.packing.report`):
     every estimate within 2x, the median within 1.5x; the spread of the measured times
     (0.08 s to 8 s) is 100x, so a shape- and phi-blind estimate fails."""
     rows = json.loads(MEASURED.read_text())["cases"]
