@@ -13,10 +13,14 @@ file                                    content (paper figure)
 ``s2_roundness_<r>_phi<phi>.png``       shapes of equal roundness, a panel per packing
                                         (Fig 9: square and ellipse kappa = 2.283670)
 ``s3_<shape>_<packing>_phi<phi>.png``   S3(r1, r2) maps, a panel per theta (Fig 10)
+``s2_sweep_<shape>_<packing>_phi<phi>`` S2(r) of each value of the swept options of a
+                                        packing (``impenetrable: {drag: [0, 0.6]}``)
 ======================================  ===================================================
 
-Curves are means over the done replicates. Figures are drawn on the Agg canvas directly
-(``matplotlib.figure.Figure``), so no global pyplot state or backend switch is involved.
+Curves are means over the done replicates. With swept options, the figures other than
+``s2_sweep_*`` show the first value of each (the study file's first). Figures are drawn on
+the Agg canvas directly (``matplotlib.figure.Figure``), so no global pyplot state or
+backend switch is involved.
 """
 
 from __future__ import annotations
@@ -156,7 +160,9 @@ def make_figures(ds, out) -> list:
         return written
     box, d_eq = float(ds.attrs.get("box", 100.0)), float(ds.attrs.get("d_eq", 5.0))
     sweeps = [n for n in ds.attrs.get("sweep_names", []) if n in cases]
-    if sweeps:  # one curve per group: keep the first value of each swept option
+    if sweeps:
+        if "s2" in ds:  # the swept options side by side, then the figures below for the first
+            written += _sweep_figures(ds, cases, sweeps, out)
         first = cases.groupby("packing")[sweeps].transform("first")
         cases = cases[(cases[sweeps].eq(first) | cases[sweeps].isna()).all(axis=1)]
 
@@ -250,6 +256,31 @@ def make_figures(ds, out) -> list:
             fig.colorbar(im, ax=axes, shrink=0.85, label=r"$S_{aaa}(r_1, r_2, \theta)$")
             fig.suptitle(f"{shape}, {packing}, phi = {phi:g}")
             _save(fig, out, f"s3_{shape}_{packing}_phi{phi:g}", written)
+    return written
+
+
+def _sweep_figures(ds, cases, sweeps, out) -> list:
+    """``s2_sweep_<shape>_<packing>_phi<phi>.png``: S2 of every value (combination) of the
+    swept options of a packing, at each shape and phi."""
+    written: list = []
+    for (shape, packing, phi), sub in cases.groupby(["shape", "packing", "phi_target"],
+                                                     sort=False):
+        names = [n for n in sweeps if sub[n].notna().any()]
+        if not names:
+            continue
+        groups = [(values if isinstance(values, tuple) else (values,), list(g["index"]))
+                  for values, g in sub.groupby(names, sort=True)]
+        if len(groups) < 2:
+            continue
+        short = [n.removeprefix(f"{packing}_") for n in names]
+
+        def label(values, short=short):
+            return ", ".join(f"{n} = {v:g}" if isinstance(v, float) else f"{n} = {v}"
+                             for n, v in zip(short, values, strict=True))
+
+        fig, axes = _figure(1, width=5.0)
+        _curves(axes[0], ds, groups, label, f"{shape}, {packing}, phi = {phi:g}")
+        _save(fig, out, f"s2_sweep_{shape}_{packing}_phi{phi:g}", written)
     return written
 
 

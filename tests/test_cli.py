@@ -327,6 +327,27 @@ def test_summary_adapts_to_what_the_store_holds(tmp_path):
         ["packing_superellipse_k1.5_m1.5.png"]
 
 
+def test_swept_options_get_their_own_s2_figure(tmp_path):
+    study = parse_study(textwrap.dedent("""\
+        study: swept
+        box: 30.0
+        phi: [0.3]
+        shapes: [{disk: {}}, {polygon: {sides: 4}}]
+        penetrable: {tolerance: [1.0e-2, 1.0e-3]}
+        outputs: {s2: {r_max: 6.0, dr: 1.0, resolution: 8}, psi6: false}
+        """))
+    path = str(tmp_path / "swept.zarr")
+    layout = st.prepare(path, study)
+    for case in study.cases:
+        st.write_result(path, layout, case.index, standin_task(case))
+    from pipeline.plots import make_figures
+
+    names = [p.rsplit("/", 1)[-1] for p in make_figures(st.open_dataset(path), tmp_path / "f")]
+    # one per shape and phi of the swept packing (penetrable), none for the impenetrable one
+    assert {n for n in names if n.startswith("s2_sweep")} == {
+        "s2_sweep_disk_penetrable_phi0.3.png", "s2_sweep_square_penetrable_phi0.3.png"}
+
+
 def test_cupy_without_a_gpu_is_refused_before_anything_starts(tmp_path, capsys):
     from pipeline.backend import cupy_available
 
