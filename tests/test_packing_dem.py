@@ -366,10 +366,9 @@ def test_impenetrable_packs_have_no_large_scale_density_excess(shape):
 def test_compiled_clipping_equals_the_array_form_bit_for_bit(W, H):
     """The numba loop (the host's default) against the NumPy form CuPy runs: identical
     results, parallel and blocking half-planes included, so packs do not depend on it."""
-    from pipeline.packing._clip_numba import compiled
-    from pipeline.packing.contacts import _clip_terms_xp
+    from pipeline.packing.contacts import _clip_terms_xp, _compiled_clip
 
-    loop = compiled()
+    loop = _compiled_clip()
     if loop is None:
         pytest.skip("numba is not installed (or PIPELINE_NUMBA=0)")
     rng = np.random.default_rng(W)

@@ -163,8 +163,8 @@ def pack(shape: Shape, phi: float, box: float = 100.0, packing: str = "penetrabl
         raise InvalidParameter("tolerance", tolerance, "must be > 0")
     if packing not in PACKINGS:
         raise InvalidParameter("packing", packing, "must be 'penetrable' or 'impenetrable'")
-    if seed is not None and not isinstance(seed, (int, np.integer, np.random.SeedSequence)) or (
-            isinstance(seed, (int, np.integer)) and (isinstance(seed, bool) or seed < 0)):
+    integer = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+    if not (seed is None or isinstance(seed, np.random.SeedSequence) or (integer and seed >= 0)):
         raise InvalidParameter("seed", seed, "must be an int >= 0, a numpy SeedSequence or None")
     xp = get_namespace(backend)
     rng = np.random.default_rng(seed)

@@ -1,7 +1,15 @@
-"""numba kernels of :mod:`._clip_numba` (imported only when a DEM runs on the host).
+"""The host's compiled form of :func:`pipeline.packing.contacts._clip_terms` (numba).
 
-Module-level functions, so that ``cache=True`` keeps the compiled code on disk between
-processes (closures would be compiled again in every worker).
+The NumPy form of the clipping makes ~27 passes over (pairs, edges, half-planes) arrays and
+was two thirds of a curved-shape DEM pack on the CPU. This loop does it in one pass, with
+the same floating-point operations in the same order, so its results are bit for bit those
+of the NumPy form (``tests/test_packing_dem.py`` checks it): a pack from a seed is the same
+with or without numba. The sums over edges follow NumPy's pairwise summation (eight
+accumulators from eight terms up), for the same reason.
+
+Imported only when a DEM runs on the host (:func:`~pipeline.packing.contacts._compiled_clip`),
+so commands that never run one do not import numba. Module-level functions, so that
+``cache=True`` keeps the compiled code on disk between processes (~1 s to compile once).
 """
 
 import math
@@ -37,8 +45,10 @@ def pairwise_sum(v, n):
         i += 1
     return res
 
+
 @numba.njit(cache=True)
 def clip_terms_loop(ax, ay, bx, by, hnx, hny, hc):
+    """``_clip_terms`` for C-contiguous float64 arrays, W <= 128 (the pairwise-sum block)."""
     B, W = ax.shape
     H = hnx.shape[1]
     cross = np.empty((B, W))

@@ -21,11 +21,11 @@ All functions take the array namespace ``xp`` and arrays on its device.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 
 import numpy as np
-
-from ._clip_numba import compiled as compiled_clip
 
 __all__ = [
     "neighbor_pairs",
@@ -191,12 +191,25 @@ def _clip_terms(xp, ax, ay, bx, by, hnx, hny, hc):
     Returns cross (B, W) = s x e and the sums s + e, for the clipped pieces, and (B,) the sum
     over the pieces of their outward normal times their length.
 
-    On NumPy the compiled loop of :mod:`._clip_numba` does it (the same results bit for bit,
-    4-6x faster); this form runs on CuPy, or without numba.
+    On NumPy the compiled loop of :mod:`._clip_kernel` does it (the same results bit for bit,
+    4-6x faster); :func:`_clip_terms_xp` runs on CuPy, or without numba.
     """
-    if xp is np and ax.shape[1] <= 128 and (loop := compiled_clip()) is not None:
-        return loop(ax, ay, bx, by, hnx, hny, hc)
+    if xp is np and ax.shape[1] <= 128 and (loop := _compiled_clip()) is not None:
+        c = np.ascontiguousarray
+        return loop(*(c(v, np.float64) for v in (ax, ay, bx, by, hnx, hny, hc)))
     return _clip_terms_xp(xp, ax, ay, bx, by, hnx, hny, hc)
+
+
+@functools.cache
+def _compiled_clip():
+    """The numba loop of :mod:`._clip_kernel`, or None (numba missing, ``PIPELINE_NUMBA=0``)."""
+    if os.environ.get("PIPELINE_NUMBA", "1") == "0":
+        return None
+    try:
+        from ._clip_kernel import clip_terms_loop  # noqa: PLC0415 - only when a DEM runs
+    except ImportError:  # pragma: no cover - numba is a dependency; kept optional
+        return None
+    return clip_terms_loop
 
 
 def _clip_terms_xp(xp, ax, ay, bx, by, hnx, hny, hc):
